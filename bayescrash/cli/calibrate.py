@@ -12,7 +12,12 @@ import warnings
 from pathlib import Path
 
 from bayescrash.cli import runner
-from bayescrash.cli.options import add_channel_option, add_recording_argument
+from bayescrash.cli.options import (
+    add_channel_option,
+    add_evidence_options,
+    add_recording_argument,
+    likelihood_config,
+)
 from bayescrash.errors import BayescrashInputError, ConvergenceWarning
 
 DEFAULT_OUT = Path("reports") / "calibrate"
@@ -22,7 +27,10 @@ EPILOG = textwrap.dedent(
     what it does:
       1. reads the recording and the chosen channels (each mapped to mass m1 or m2);
       2. filters model and data alike (CFC60 by default) and compares them every
-         4 ms inside the fit window, with AR(1) noise (sigma_<ch>, rho_<ch>) per channel;
+         4 ms inside the fit window, and the velocity integrated from them every
+         10 ms, with measured sensor noise plus a Gaussian-process model discrepancy
+         (disc_sd_<ch>, disc_time_<ch>) per channel, and the static crush profile
+         when the recording has one (see --noise, --no-velocity, --no-static-crush);
       3. fits k1, k2, c1, c2 by multi-start least squares (the paper's regression),
          shown beside the paper's published values;
       4. samples the posterior with emcee until {rule}
@@ -48,7 +56,6 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser (its help is the command's manual)."""
     from bayescrash.inference.convergence import RULE
     from bayescrash.inference.designs import DESIGNS
-    from bayescrash.inference.noise import get_noise_model, noise_model_names
     from bayescrash.inference.observations import DEFAULT_WINDOW_S
     from bayescrash.model.physics import registered_names
 
@@ -99,14 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
         "so the result stays a function of seed and step count",
     )
     p.add_argument("--walkers", type=int, default=None, help="emcee walkers (max(32, 4 n_dim))")
-    p.add_argument(
-        "--noise",
-        choices=noise_model_names(),
-        default="ar1",
-        help="residual model: "
-        + "; ".join(f"{n}: {get_noise_model(n).description}" for n in noise_model_names())
-        + " (ar1)",
-    )
+    add_evidence_options(p)
     p.add_argument(
         "--quick",
         action="store_true",
@@ -137,7 +137,6 @@ def execute(args: argparse.Namespace, parser=None) -> int:
     """Run the calibration and write its outputs."""
     from bayescrash.inference.calibrate import QUICK_SETTINGS, calibrate
     from bayescrash.inference.designs import get_design
-    from bayescrash.inference.likelihood import LikelihoodConfig
     from bayescrash.inference.observations import DEFAULT_WINDOW_S, parse_channel_spec
     from bayescrash.inference.sampler import SamplerSettings
 
@@ -146,7 +145,7 @@ def execute(args: argparse.Namespace, parser=None) -> int:
     for c in args.channel or []:
         parse_channel_spec(c)
     cfc = None if str(args.cfc).strip().lower() in ("none", "0") else args.cfc
-    config = LikelihoodConfig(cfc=cfc, noise=args.noise)
+    config = likelihood_config(args, cfc)
     base = QUICK_SETTINGS if args.quick else SamplerSettings()
     settings = SamplerSettings(
         n_walkers=args.walkers,

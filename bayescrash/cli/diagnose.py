@@ -13,7 +13,12 @@ import json
 from pathlib import Path
 
 from bayescrash.cli import runner
-from bayescrash.cli.options import add_channel_option, add_recording_argument
+from bayescrash.cli.options import (
+    add_channel_option,
+    add_evidence_options,
+    add_recording_argument,
+    likelihood_config,
+)
 from bayescrash.errors import BayescrashInputError
 
 EPILOG = """\
@@ -45,6 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="output folder (default reports/diagnose/<recording name>)",
     )
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    add_evidence_options(parser)
     parser.add_argument("--no-report", action="store_true", help="write only diagnosis.json")
     return parser
 
@@ -60,7 +66,13 @@ def execute(args: argparse.Namespace, parser=None) -> int:
     if not path.exists():
         raise BayescrashInputError(f"recording not found: {path}")
     folder = runner.output(out, args, [path])
-    result = diagnose_recording(path, args.channel, seed=args.seed, progress=runner.progress)
+    result = diagnose_recording(
+        path,
+        args.channel,
+        seed=args.seed,
+        config=likelihood_config(args),
+        progress=runner.progress,
+    )
     summary = to_jsonable(result.to_json())
     (folder.stage / "diagnosis.json").write_text(json.dumps(summary, indent=2) + "\n")
     if not args.no_report:

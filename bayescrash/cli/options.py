@@ -39,6 +39,45 @@ CFC_CLASSES = (60, 180, 600, 1000)
 SEED_MAX = 2**32 - 1
 
 
+def add_evidence_options(parser: argparse.ArgumentParser) -> None:
+    """``--noise``, ``--no-velocity``, ``--no-static-crush``: what the likelihood uses."""
+    from bayescrash.inference.likelihood import LikelihoodConfig
+    from bayescrash.inference.noise import get_noise_model, noise_model_names
+
+    default = LikelihoodConfig().noise
+    parser.add_argument(
+        "--noise",
+        choices=noise_model_names(),
+        default=default,
+        help="residual model: "
+        + "; ".join(f"{n}: {get_noise_model(n).description}" for n in noise_model_names())
+        + f" (default {default})",
+    )
+    parser.add_argument(
+        "--no-velocity",
+        action="store_true",
+        help="leave out the velocity integrated from each channel (used by default with "
+        "--noise gp, so rebound and crush history count)",
+    )
+    parser.add_argument(
+        "--no-static-crush",
+        action="store_true",
+        help="leave out the recording's static crush profile (DPD), e.g. to predict it",
+    )
+
+
+def likelihood_config(args: argparse.Namespace, cfc="60"):
+    """The :class:`LikelihoodConfig` of the evidence options."""
+    from bayescrash.inference.likelihood import LikelihoodConfig
+
+    return LikelihoodConfig(
+        cfc=cfc,
+        noise=args.noise,
+        velocity=False if args.no_velocity else None,
+        static_crush=not args.no_static_crush,
+    )
+
+
 def check_option_ranges(args: argparse.Namespace) -> None:
     """Check every shared option's range before any computation (exit 2 on failure).
 

@@ -54,7 +54,8 @@ def whitened_residuals(
     ch = fit.likelihood.channels[channel_index]
     resid = ch.data - mean_prediction(fit)[ch.obs.name]
     source = noise_from or fit
-    return source.likelihood.config.noise_model.whiten(resid, noise_of(source, channel_index))
+    noise = source.likelihood.channels[channel_index].noise
+    return noise.whiten(resid, noise_of(source, channel_index))
 
 
 def model_phases(fit: CandidateFit) -> CrashPhases:
@@ -89,9 +90,15 @@ def window_residuals(fits: dict[str, CandidateFit], windows: list[MismatchWindow
     return rows
 
 
+def _body_channel(fit: CandidateFit) -> int:
+    """Index of the channel whose kinematics stand for the car's (m2 first)."""
+    masses = [ch.obs.mass for ch in fit.likelihood.channels]
+    return masses.index("m2") if "m2" in masses else 0
+
+
 def _recording_kinematics(fit: CandidateFit) -> dict[str, float]:
-    """Onset, zero-velocity time and rebound of the first channel's recording."""
-    ch = fit.likelihood.channels[0]
+    """Onset, zero-velocity time, rebound and pulse duration of the body channel."""
+    ch = fit.likelihood.channels[_body_channel(fit)]
     obs = ch.obs
     v0 = fit.likelihood.model.vehicle.v0_mps
     acc = cfc_filter(obs.values, obs.grid.dt_s, fit.likelihood.config.cfc)
@@ -104,33 +111,106 @@ def _kinematics(grid: TimeGrid, acc: np.ndarray, v0: float) -> dict[str, float]:
     peak = np.abs(np.minimum(acc, 0)).max()
     onset_idx = np.flatnonzero(acc < -ONSET_FRACTION * peak)
     zero = np.flatnonzero((t >= 0) & (vel <= 0))
+    onset = int(onset_idx[0]) if onset_idx.size else None
     out = {
-        "onset_s": float(t[onset_idx[0]]) if onset_idx.size else float("nan"),
+        "onset_s": float(t[onset]) if onset is not None else float("nan"),
         "zero_velocity_s": float(t[zero[0]]) if zero.size else float("nan"),
         "rebound_velocity_mps": float(vel[zero[0] :].min()) if zero.size else float("nan"),
+        "pulse_duration_s": float("nan"),
     }
     out["restitution"] = -out["rebound_velocity_mps"] / v0 if zero.size else float("nan")
+    if onset is not None:
+        after = onset + int(np.argmin(acc[onset:]))
+        end = np.flatnonzero(acc[after:] > -ONSET_FRACTION * peak)
+        if end.size:
+            out["pulse_duration_s"] = float(t[after + end[0]] - t[onset])
     return out
 
 
 def _model_kinematics(fit: CandidateFit) -> dict[str, float]:
     lik = fit.likelihood
-    ch = lik.channels[0]
+    ch = lik.channels[_body_channel(fit)]
     theta = posterior_mean_theta(fit)[None, : lik.n_model]
     grid = ch.obs.grid
     resp = lik.model.simulate(theta, grid, (ch.obs.output,))
     acc = cfc_filter(resp[ch.obs.output][0], grid.dt_s, lik.config.cfc)
     out = _kinematics(grid, acc, lik.model.vehicle.v0_mps)
-    out["permanent_crush_m"] = float(resp["permanent_crush_m"][0])
+    out["permanent_crush_m"] = float(lik.predicted_crush(resp.scalars, 1)[0])
     return out
 
 
-def derived_checks(fits: dict[str, CandidateFit], static_crush_mm: np.ndarray | None) -> dict:
-    """Recording versus each model: onset, zero velocity, rebound, restitution, crush."""
+#: Derived quantities of the posterior-predictive checks.
+CHECKED_QUANTITIES = ("restitution", "permanent_crush_m", "zero_velocity_s", "pulse_duration_s")
+
+
+def predictive_checks(
+    fit: CandidateFit, recording: dict[str, float], rng: np.random.Generator, n_draws: int = 120
+) -> dict[str, dict[str, float]]:
+    """Posterior-predictive checks of derived quantities, with two-sided p-values.
+
+    Replicates are the model's quantity for posterior draws; the rebound (so the
+    restitution) adds a draw of the fitted velocity discrepancy of the body channel,
+    the permanent crush a draw of the static-crush term's sd. Times get no replicate
+    noise. ``p = 2 min(P(rep <= obs), P(rep >= obs))``, at least ``1 / (n + 1)``.
+    """
+    lik = fit.likelihood
+    index = _body_channel(fit)
+    ch = lik.channels[index]
+    draws = fit.theta_draws if fit.theta_draws is not None else fit.theta_map[None, :]
+    sub = draws[rng.choice(draws.shape[0], min(n_draws, draws.shape[0]), replace=False)]
+    grid = ch.obs.grid
+    resp = lik.model.simulate(sub[:, : lik.n_model], grid, (ch.obs.output,))
+    acc = cfc_filter(resp[ch.obs.output], grid.dt_s, lik.config.cfc)
+    v0 = lik.model.vehicle.v0_mps
+    reps = {q: np.empty(sub.shape[0]) for q in CHECKED_QUANTITIES}
+    crush = lik.predicted_crush(resp.scalars, sub.shape[0])
+    params = lik.noise_parameters(sub, ch)
+    disc = np.asarray(params.get("disc_sd", np.zeros(sub.shape[0])), dtype=float)
+    for i in range(sub.shape[0]):
+        kin = _kinematics(grid, acc[i], v0)
+        rebound = kin["rebound_velocity_mps"] + disc[i] * rng.standard_normal()
+        reps["restitution"][i] = -rebound / v0
+        reps["zero_velocity_s"][i] = kin["zero_velocity_s"]
+        reps["pulse_duration_s"][i] = kin["pulse_duration_s"]
+    reps["permanent_crush_m"] = crush + lik.crush_sd_m * rng.standard_normal(sub.shape[0])
+    observed = dict(recording)
+    if "static_crush_mean_m" in recording:
+        observed["permanent_crush_m"] = recording["static_crush_mean_m"]
+    out = {}
+    for q in CHECKED_QUANTITIES:
+        obs_q = observed.get(q, float("nan"))
+        rep = reps[q][np.isfinite(reps[q])]
+        if not np.isfinite(obs_q) or rep.size < 10:
+            continue
+        lo, hi = float(np.mean(rep <= obs_q)), float(np.mean(rep >= obs_q))
+        out[q] = {
+            "observed": float(obs_q),
+            "replicate_q05": float(np.quantile(rep, 0.05)),
+            "replicate_median": float(np.median(rep)),
+            "replicate_q95": float(np.quantile(rep, 0.95)),
+            "p_value": float(min(1.0, max(2.0 * min(lo, hi), 1.0 / (rep.size + 1)))),
+        }
+    return out
+
+
+def derived_checks(
+    fits: dict[str, CandidateFit],
+    static_crush_mm: np.ndarray | None,
+    rng: np.random.Generator | None = None,
+) -> dict:
+    """Recording versus each model: onset, zero velocity, rebound, restitution, crush.
+
+    With ``rng``, also the posterior-predictive checks (:func:`predictive_checks`)
+    of each model under ``"predictive_checks"``.
+    """
     first = next(iter(fits.values()))
     out = {"recording": _recording_kinematics(first)}
     if static_crush_mm is not None and np.size(static_crush_mm):
         out["recording"]["static_crush_mean_m"] = float(np.mean(static_crush_mm)) / 1000.0
     for label, fit in fits.items():
         out[label] = _model_kinematics(fit)
+    if rng is not None:
+        out["predictive_checks"] = {
+            label: predictive_checks(fit, out["recording"], rng) for label, fit in fits.items()
+        }
     return out

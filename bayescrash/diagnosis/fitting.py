@@ -186,16 +186,10 @@ def sample_and_score(
     kept_u, _ = chain.kept()
     n_chain, n_draw, n_dim = kept_u.shape
     theta, _ = fit.space.from_unconstrained(kept_u.reshape(-1, n_dim))
-    loglik = pointwise_matrix(fit.likelihood, theta)
+    loglik = fit.likelihood.loo_matrix(theta)
     fit.chain, fit.theta_draws = chain, theta
     fit.loo = loo_from_matrix(loglik.reshape(n_chain, n_draw, -1))
     return fit
-
-
-def pointwise_matrix(lik: CrashLikelihood, theta: np.ndarray, batch: int = 512) -> np.ndarray:
-    """Pointwise log-likelihood of draws, channels then static crush, (n_draws, n_points)."""
-    terms, _, _ = lik.evaluate_batched(theta, batch)
-    return np.concatenate([terms[k] for k in lik.term_names], axis=1)
 
 
 def loo_from_matrix(loglik: np.ndarray) -> az.ELPDData:
@@ -208,15 +202,22 @@ def loo_from_matrix(loglik: np.ndarray) -> az.ELPDData:
         return az.loo(idata, pointwise=True, var_name="y")
 
 
-def point_times(lik: CrashLikelihood) -> np.ndarray:
-    """Time stamp of each pointwise term (NaN for the static-crush term)."""
-    parts = [ch.times for ch in lik.channels]
-    if lik.crush_observed_m is not None:
-        parts.append(np.array([np.nan]))
-    return np.concatenate(parts)
-
-
 def elpd_difference(a: CandidateFit, b: CandidateFit) -> tuple[float, float]:
-    """ELPD of ``a`` minus ``b`` and the standard error of the difference."""
+    """ELPD of ``a`` minus ``b`` and the standard error of the difference.
+
+    The standard error comes from the paired differences of the time units (samples
+    or blocks); the static-crush unit, one measured value, adds its difference to
+    the sum but not to the spread (one value has no sample variance). See
+    docs/diagnosis.md#scoring-on-all-the-evidence.
+    """
     diff = a.elpd_i - b.elpd_i
-    return float(diff.sum()), float(np.sqrt(diff.size * np.var(diff)))
+    timed = a.likelihood.unit_groups() != "static_crush"
+    d = diff[timed]
+    return float(diff.sum()), float(np.sqrt(d.size * np.var(d)))
+
+
+def evidence_breakdown(a: CandidateFit, b: CandidateFit) -> dict[str, float]:
+    """ELPD difference of ``a`` over ``b`` by evidence group (channel id, static crush)."""
+    diff = a.elpd_i - b.elpd_i
+    groups = a.likelihood.unit_groups()
+    return {str(g): float(diff[groups == g].sum()) for g in dict.fromkeys(groups)}

@@ -15,6 +15,7 @@ from bayescrash.diagnosis.fitting import (
     SCORING_SETTINGS,
     CandidateFit,
     elpd_difference,
+    evidence_breakdown,
     fit_map,
     sample_and_score,
 )
@@ -135,6 +136,7 @@ def rank_mechanisms(
             "against": "linear",
             "delta_elpd": delta,
             "delta_elpd_se": se,
+            "delta_elpd_by_evidence": evidence_breakdown(scored[best], base),
             "accepted": rule.accepts(delta, se),
         }
     ]
@@ -169,6 +171,7 @@ def _greedy_step(make_fit, candidates, winner, rng, rule, comparisons, progress)
             "against": winner.label,
             "delta_elpd": delta,
             "delta_elpd_se": se,
+            "delta_elpd_by_evidence": evidence_breakdown(second, winner),
             "accepted": accepted,
         }
     )

@@ -238,11 +238,10 @@ def _diagnose(
     obs = observations_from_recording(rec, channels, window or diagnosis_window(rec, channels))
     vehicle = Vehicle.from_metadata(rec.metadata)
     crush = rec.metadata.static_crush_mm if np.size(rec.metadata.static_crush_mm) else None
-    # The measured static crush is a derived-quantity check, not a likelihood term:
-    # only models with a permanent set can predict it, and a single decisive point
-    # would make the paired ELPD standard error meaningless.
-    config = config or LikelihoodConfig(static_crush=False)
-    make_fit = make_fitter(vehicle, obs, config, None, rng)
+    # Every model is scored on the measured static crush too (an elastic one predicts
+    # none); the unit adds to the ELPD difference, not to its standard error.
+    config = config or LikelihoodConfig()
+    make_fit = make_fitter(vehicle, obs, config, crush, rng)
     ranking = rank_mechanisms(
         make_fit, candidates, rng, rule, progress=progress, baseline_settings=POSTERIOR_SETTINGS
     )
@@ -263,7 +262,7 @@ def _diagnose(
         ranking,
         windows,
         threshold,
-        checks.derived_checks(fits, crush),
+        checks.derived_checks(fits, crush, rng),
         predicted_quantities(ranking.final),
         checks.window_residuals(fits, windows),
         time.perf_counter() - start,

@@ -200,13 +200,12 @@ def warn_if_not_converged(report: ConvergenceReport) -> None:
 
 def _replicates(likelihood, theta, preds, rng: np.random.Generator) -> dict[str, np.ndarray]:
     """Posterior-predictive replicates: prediction plus simulated noise, by channel."""
-    noise = likelihood.config.noise_model
     out = {}
     for ch in likelihood.channels:
         mu = preds[ch.obs.name]
         params = likelihood.noise_parameters(theta, ch)
         rows = [
-            noise.simulate(rng, mu.shape[1], {k: float(v[i]) for k, v in params.items()})
+            ch.noise.simulate(rng, mu.shape[1], {k: float(v[i]) for k, v in params.items()})
             for i in range(mu.shape[0])
         ]
         out[ch.obs.name] = mu + np.stack(rows)
@@ -243,6 +242,11 @@ def to_inference_data(
             dims[var] = [dim]
         coords[dim] = ch.times
         observed[ch.obs.name] = ch.data
+        if ch.velocity is not None:
+            vel = ch.velocity
+            dims[vel.name] = dims[f"{vel.name}_model"] = [f"time_{vel.name}"]
+            coords[f"time_{vel.name}"] = vel.times
+            observed[vel.name] = vel.data
     if likelihood.crush_observed_m is not None:
         dims["static_crush"] = ["crush_obs"]
         observed["static_crush"] = np.array([likelihood.crush_observed_m])
@@ -253,6 +257,9 @@ def to_inference_data(
     predictive = {k: v.reshape(n_chain, n_sub, -1) for k, v in reps.items()}
     for ch in likelihood.channels:
         predictive[f"{ch.obs.name}_model"] = preds[ch.obs.name][sub].reshape(n_chain, n_sub, -1)
+        if ch.velocity is not None:
+            name = ch.velocity.name
+            predictive[f"{name}_model"] = preds[name][sub].reshape(n_chain, n_sub, -1)
     for k in (k for k in preds if k.endswith("_pred")):
         predictive[k[: -len("_pred")]] = preds[k][sub].reshape(n_chain, n_sub)
     acc = np.broadcast_to(chain.acceptance[:, None], (n_chain, n_draw)).copy()

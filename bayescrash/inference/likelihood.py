@@ -13,12 +13,11 @@ import numpy as np
 
 from bayescrash.errors import InvalidParameterError
 from bayescrash.inference.designs import ParameterSpace
-from bayescrash.inference.noise import NoiseModel, get_noise_model
+from bayescrash.inference.noise import ChannelLayout, NoiseModel, get_noise_model
 from bayescrash.inference.noise.base import LOG_SQRT_2PI
 from bayescrash.inference.observations import Observation
 from bayescrash.inference.residuals import decimation_step, filter_operator
 from bayescrash.model.crash_model import CrashModel
-from bayescrash.model.paper import PAPER_REGRESSION
 from bayescrash.model.physics.base import ParameterSpec
 from bayescrash.signal import cfc_filter, parse_cfc
 from bayescrash.signal.grid import TimeGrid
@@ -29,6 +28,9 @@ FILTER_MARGIN_S = 0.02
 
 #: Default measurement sd of the mean static crush (m).
 STATIC_CRUSH_SD_M = 0.010
+#: Smallest model-form allowance of the static-crush term, as a fraction of the mean
+#: crush (used when the profile has one point or no spread).
+MIN_CRUSH_ALLOWANCE = 0.05
 
 
 @dataclass(frozen=True)
@@ -43,12 +45,23 @@ class LikelihoodConfig:
         Step of the comparison grid (s); default ``1 / (4 CFC)`` rounded down to a
         multiple of 0.5 ms (4 ms for CFC60).
     noise : str or NoiseModel
-        A registered noise model (:mod:`bayescrash.inference.noise`): ``"ar1"``
-        (default) or ``"iid"`` (independent Gaussian, no ``rho``), or an instance.
+        A registered noise model (:mod:`bayescrash.inference.noise`): ``"gp"``
+        (default: measured sensor noise plus a Gaussian-process discrepancy),
+        ``"ar1"`` or ``"iid"``, or an instance.
+    velocity : bool or None
+        Also compare the velocity change integrated from the filtered acceleration
+        (every ``velocity_step_s``), so rebound and crush history count. Needs a noise
+        model with a joint acceleration-velocity covariance (``"gp"``); None: use it
+        when the noise model supports it.
+    velocity_step_s : float
+        Step of the velocity comparison samples (s).
     static_crush : bool
-        Use the static-crush term when the model predicts permanent crush.
+        Use the recording's static crush profile (every model: an elastic one
+        predicts zero permanent crush).
     static_crush_sd_m : float
-        Measurement sd of the mean static crush (m).
+        Measurement sd of the mean static crush (m). The term's sd adds, in
+        quadrature, the spread of the crush profile across the car: the model-form
+        allowance of a lumped model that predicts one crush for the whole front.
     sigma_prior_fraction : float
         Median of each channel's ``sigma`` prior as a fraction of the RMS of the
         filtered data in the window (log-normal, log-sd 1).
@@ -56,7 +69,9 @@ class LikelihoodConfig:
 
     cfc: str | float | None = 60
     decimate_s: float | None = None
-    noise: str | NoiseModel = "ar1"
+    noise: str | NoiseModel = "gp"
+    velocity: bool | None = None
+    velocity_step_s: float = 0.010
     static_crush: bool = True
     static_crush_sd_m: float = STATIC_CRUSH_SD_M
     sigma_prior_fraction: float = 0.2
@@ -68,11 +83,46 @@ class LikelihoodConfig:
             raise InvalidParameterError(f"decimate_s must be positive, got {self.decimate_s!r}")
         if not self.static_crush_sd_m > 0:
             raise InvalidParameterError("static_crush_sd_m must be positive")
+        if not self.velocity_step_s > 0:
+            raise InvalidParameterError("velocity_step_s must be positive")
+        if self.velocity and not self.noise_model.supports_velocity:
+            raise InvalidParameterError(
+                f"velocity evidence needs a noise model with a joint acceleration-velocity "
+                f"covariance (--noise gp); {self.noise_model.name!r} has none"
+            )
+
+    @property
+    def uses_velocity(self) -> bool:
+        """Whether velocity samples enter the likelihood."""
+        if self.velocity is None:
+            return self.noise_model.supports_velocity
+        return self.velocity
 
     @property
     def noise_model(self) -> NoiseModel:
         """The residual model of every channel."""
         return get_noise_model(self.noise)
+
+
+@dataclass(frozen=True, eq=False)
+class VelocityData:
+    """Velocity comparison samples of one channel.
+
+    Attributes
+    ----------
+    name : str
+        Term name (``"vel_093"``).
+    times : ndarray, shape (m_v,)
+    data : ndarray, shape (m_v,)
+        Velocity change since first contact integrated from the filtered data (m/s).
+    operator : ndarray, shape (n_sim, m_v)
+        Filter, integrate and sample matrix applied to the simulated acceleration.
+    """
+
+    name: str
+    times: np.ndarray
+    data: np.ndarray
+    operator: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
@@ -90,6 +140,12 @@ class ChannelData:
         Filter-and-decimate matrix applied to the simulated history.
     scale : float
         RMS of ``data`` (m/s^2), the scale of the noise prior and of the LSQ weights.
+    noise : NoiseModel
+        The noise model bound to this channel's layout.
+    velocity : VelocityData or None
+        The velocity comparison samples, when used.
+    sensor_sd : float or None
+        Pre-contact estimate of the filtered sensor-noise sd (m/s^2).
     """
 
     obs: Observation
@@ -97,16 +153,21 @@ class ChannelData:
     data: np.ndarray
     operator: np.ndarray
     scale: float
+    noise: NoiseModel
+    velocity: VelocityData | None = None
+    sensor_sd: float | None = None
 
     @property
-    def sigma_name(self) -> str:
-        """Name of this channel's noise scale parameter."""
-        return f"sigma_{self.obs.channel_id}"
+    def residual_size(self) -> int:
+        """Length of the residual vector: acceleration then velocity samples."""
+        return self.data.size + (0 if self.velocity is None else self.velocity.data.size)
 
     @property
-    def rho_name(self) -> str:
-        """Name of this channel's AR(1) correlation parameter."""
-        return f"rho_{self.obs.channel_id}"
+    def residual_times(self) -> np.ndarray:
+        """Times of the residual vector's samples (s)."""
+        if self.velocity is None:
+            return self.times
+        return np.concatenate([self.times, self.velocity.times])
 
 
 class CrashLikelihood:
@@ -143,6 +204,7 @@ class CrashLikelihood:
         self.sim_grid = self._sim_grid()
         self.channels = tuple(self._prepare(o) for o in self.observations)
         self.outputs = tuple(dict.fromkeys(o.output for o in self.observations))
+        self.crush_sd_m = self.config.static_crush_sd_m
         self.crush_observed_m = self._crush_target(static_crush_mm)
 
     # -- set-up -------------------------------------------------------------------------
@@ -174,28 +236,64 @@ class CrashLikelihood:
             raise InvalidParameterError(
                 f"channel {obs.channel_id} is identically zero in the window"
             )
-        return ChannelData(obs, times, data, op, scale)
+        filters = [obs.prefilter, self.config.cfc]
+        velocity = self._velocity(obs, filters) if self.config.uses_velocity else None
+        sensor_sd = precontact_sensor_sd(obs, self.config.cfc)
+        layout = ChannelLayout(
+            obs.channel_id,
+            scale,
+            times,
+            np.empty(0) if velocity is None else velocity.times,
+            obs.window[0],
+            sensor_sd,
+        )
+        noise = self.config.noise_model.bind(layout)
+        return ChannelData(obs, times, data, op, scale, noise, velocity, sensor_sd)
+
+    def _velocity(self, obs: Observation, filters) -> VelocityData:
+        """Velocity change from full-rate filtered samples, every ``velocity_step_s``.
+
+        Both data and model are integrated from the start of the simulated grid
+        (before first contact, where the model is at rest), so the filter's spread of
+        the contact onset to earlier times is counted on both sides.
+        """
+        g = obs.grid
+        i_start = max(0, int(np.rint((self.sim_grid.t0_s - g.t0_s) / g.dt_s)))
+        i0 = int(np.ceil((obs.window[0] - g.t0_s) / g.dt_s - 1e-9))
+        i1 = int(np.floor((obs.window[1] - g.t0_s) / g.dt_s + 1e-9))
+        stride = max(1, round(self.config.velocity_step_s / g.dt_s))
+        pick = np.arange(i0 + stride, i1 + 1, stride) - i_start  # offsets from i_start
+        filtered = cfc_filter(obs.values, g.dt_s, self.config.cfc)[i_start : i1 + 1]
+        data = _cumtrapz(filtered, g.dt_s)[pick]
+        col0 = int(np.rint((g.t0_s + g.dt_s * i_start - self.sim_grid.t0_s) / self.dt))
+        full = filter_operator(
+            self.sim_grid.n_samples, self.dt, filters, col0 + np.arange(i1 - i_start + 1)
+        )
+        op = _cumtrapz(full, self.dt, axis=1)[:, pick]
+        times = g.t0_s + g.dt_s * (i_start + pick)
+        return VelocityData(f"vel_{obs.channel_id}", times, data, np.ascontiguousarray(op))
 
     def _crush_target(self, static_crush_mm: np.ndarray | None) -> float | None:
-        if not self.config.static_crush or static_crush_mm is None:
+        """Observed mean static crush (m) when used; sets :attr:`crush_sd_m` either way."""
+        if static_crush_mm is None:
             return None
         crush = np.asarray(static_crush_mm, dtype=float)
-        if crush.size == 0 or self.model.is_linear:
+        crush = crush[np.isfinite(crush)]
+        if crush.size == 0:
             return None
-        probe = self.model.neutral_vector(np.array([PAPER_REGRESSION[k] for k in PAPER_REGRESSION]))
-        tiny = TimeGrid(0.0, self.dt, 4)
-        if "permanent_crush_m" not in self.model.simulate(probe[None, :], tiny, ("x1",)).scalars:
-            return None
-        return float(np.mean(crush)) / 1000.0
+        spread = float(np.std(crush, ddof=1)) / 1000.0 if crush.size > 1 else 0.0
+        spread = max(spread, MIN_CRUSH_ALLOWANCE * float(np.mean(crush)) / 1000.0)
+        self.crush_sd_m = float(np.hypot(self.config.static_crush_sd_m, spread))
+        return float(np.mean(crush)) / 1000.0 if self.config.static_crush else None
 
     # -- parameters ---------------------------------------------------------------------
     def noise_specs(self) -> tuple[ParameterSpec, ...]:
         """Per-channel noise parameters with data-scaled default priors."""
-        frac, noise = self.config.sigma_prior_fraction, self.config.noise_model
+        frac = self.config.sigma_prior_fraction
         return tuple(
             spec
             for ch in self.channels
-            for spec in noise.parameter_specs(ch.obs.channel_id, ch.scale, frac)
+            for spec in ch.noise.parameter_specs(ch.obs.channel_id, ch.scale, frac)
         )
 
     def noise_parameters(self, theta: np.ndarray, channel: ChannelData) -> dict:
@@ -226,6 +324,7 @@ class CrashLikelihood:
     def term_names(self) -> tuple[str, ...]:
         """Names of the pointwise log-likelihood groups (channels, then static crush)."""
         names = tuple(ch.obs.name for ch in self.channels)
+        names += tuple(ch.velocity.name for ch in self.channels if ch.velocity is not None)
         return (*names, "static_crush") if self.crush_observed_m is not None else names
 
     # -- evaluation ---------------------------------------------------------------------
@@ -264,7 +363,12 @@ class CrashLikelihood:
         buffer = self._buffer(theta_model.shape[0])
         extra = {} if buffer is None else {"out": buffer}
         resp = self.model.simulate(theta_model, self.sim_grid, self.outputs, **extra)
-        preds = {ch.obs.name: resp[ch.obs.output] @ ch.operator for ch in self.channels}
+        preds = {}
+        for ch in self.channels:
+            acc = resp[ch.obs.output]
+            preds[ch.obs.name] = acc @ ch.operator
+            if ch.velocity is not None:
+                preds[ch.velocity.name] = acc @ ch.velocity.operator
         return preds, dict(resp.scalars)
 
     def pointwise(self, theta: np.ndarray) -> dict[str, np.ndarray]:
@@ -287,16 +391,70 @@ class CrashLikelihood:
         """Pointwise terms, predictions and scalars of one batch (see :meth:`pointwise`)."""
         theta = np.atleast_2d(theta)
         preds, scalars = self.predict(theta[:, : self.n_model])
-        noise = self.config.noise_model
         out = {}
         for ch in self.channels:
-            params = self.noise_parameters(theta, ch)
-            out[ch.obs.name] = noise.pointwise(ch.data - preds[ch.obs.name], params)
+            terms = ch.noise.pointwise(self.residual(ch, preds), self.noise_parameters(theta, ch))
+            out[ch.obs.name] = terms[:, : ch.data.size]
+            if ch.velocity is not None:
+                out[ch.velocity.name] = terms[:, ch.data.size :]
         if self.crush_observed_m is not None:
-            sd = self.config.static_crush_sd_m
-            z = (scalars["permanent_crush_m"] - self.crush_observed_m) / sd
-            out["static_crush"] = (-0.5 * z * z - np.log(sd) - LOG_SQRT_2PI)[:, None]
+            out["static_crush"] = self._crush_term(scalars, theta.shape[0])
         return out, preds, scalars
+
+    def residual(self, ch: ChannelData, preds: dict[str, np.ndarray]) -> np.ndarray:
+        """Data minus model of one channel, acceleration then velocity, (n_sets, m)."""
+        resid = ch.data - preds[ch.obs.name]
+        if ch.velocity is None:
+            return resid
+        return np.concatenate([resid, ch.velocity.data - preds[ch.velocity.name]], axis=1)
+
+    def predicted_crush(self, scalars: dict, n_sets: int) -> np.ndarray:
+        """Permanent crush of each set (m); zero for a model that is elastic."""
+        return np.asarray(scalars.get("permanent_crush_m", np.zeros(n_sets)), dtype=float)
+
+    def _crush_term(self, scalars: dict, n_sets: int) -> np.ndarray:
+        sd = self.crush_sd_m
+        z = (self.predicted_crush(scalars, n_sets) - self.crush_observed_m) / sd
+        return (-0.5 * z * z - np.log(sd) - LOG_SQRT_2PI)[:, None]
+
+    def loo_matrix(self, theta: np.ndarray, batch: int = 256) -> np.ndarray:
+        """Log densities of the leave-one-out units of draws, (n_draws, n_units).
+
+        Units are the noise model's (samples for iid and AR(1); 10 ms blocks of
+        acceleration and velocity for ``gp``), channel by channel, then the static
+        crush. See :meth:`unit_times`.
+        """
+        rows = []
+        for s in range(0, theta.shape[0], batch):
+            th = theta[s : s + batch]
+            preds, scalars = self.predict(th[:, : self.n_model])
+            parts = [
+                ch.noise.loo_units(self.residual(ch, preds), self.noise_parameters(th, ch))
+                for ch in self.channels
+            ]
+            if self.crush_observed_m is not None:
+                parts.append(self._crush_term(scalars, th.shape[0]))
+            rows.append(np.concatenate(parts, axis=1))
+        return np.concatenate(rows)
+
+    def unit_groups(self) -> np.ndarray:
+        """Evidence group of each leave-one-out unit: the channel id or ``"static_crush"``."""
+        parts = [
+            np.full(
+                ch.noise.unit_times(ch.residual_size, ch.residual_times).size, ch.obs.channel_id
+            )
+            for ch in self.channels
+        ]
+        if self.crush_observed_m is not None:
+            parts.append(np.array(["static_crush"]))
+        return np.concatenate(parts).astype(object)
+
+    def unit_times(self) -> np.ndarray:
+        """Time of each leave-one-out unit of :meth:`loo_matrix` (NaN: static crush)."""
+        parts = [ch.noise.unit_times(ch.residual_size, ch.residual_times) for ch in self.channels]
+        if self.crush_observed_m is not None:
+            parts.append(np.array([np.nan]))
+        return np.concatenate(parts)
 
     def evaluate_batched(self, theta: np.ndarray, batch: int = 1024) -> tuple[dict, dict, dict]:
         """:meth:`evaluate` of many draws (n_draws, n_dim), ``batch`` rows per call.
@@ -332,9 +490,59 @@ class CrashLikelihood:
         preds, _ = self.predict(np.asarray(theta_model)[None, :])
         out = {}
         for ch in self.channels:
-            est = self.config.noise_model.estimate(ch.data - preds[ch.obs.name][0], ch.scale)
+            est = ch.noise.estimate(self.residual(ch, preds)[0], ch.scale)
             out.update({f"{k}_{ch.obs.channel_id}": v for k, v in est.items()})
         return out
+
+
+def _cumtrapz(x: np.ndarray, dt: float, axis: int = -1) -> np.ndarray:
+    """Cumulative trapezoid integral starting at 0, same shape as ``x``."""
+    x = np.moveaxis(np.asarray(x, dtype=float), axis, -1)
+    out = np.zeros_like(x)
+    out[..., 1:] = np.cumsum(0.5 * dt * (x[..., 1:] + x[..., :-1]), axis=-1)
+    return np.moveaxis(out, -1, axis)
+
+
+#: Fewest pre-contact samples for a sensor-noise estimate.
+MIN_PRECONTACT_SAMPLES = 100
+
+
+def filtered_noise_sd(samples: np.ndarray, dt: float, cfc: str | float | None) -> float:
+    """Sd of the noise in ``samples`` after the ``cfc`` filter, from their autocovariance.
+
+    ``var = sum_k R(k) h2(k)``: the samples' autocovariance ``R`` up to a lag of a
+    fifth of their length (at most 10 ms), weighted by the filter's own
+    autocorrelation ``h2``. Correlated noise (or a recording's prefilter) is counted;
+    for white noise this is the filter's white-noise gain. Filtering 50 ms of data
+    and taking the sd would rest on a handful of independent values.
+    """
+    x = np.asarray(samples, dtype=float)
+    x = x - x.mean()
+    if parse_cfc(cfc) is None:
+        return float(np.std(x))
+    impulse = np.zeros(8192)
+    impulse[4096] = 1.0
+    h = cfc_filter(impulse, dt, cfc)
+    n_lag = int(min(x.size // 5, round(0.010 / dt)))
+    full = np.correlate(h, h, mode="full")
+    h2 = full[h.size - 1 : h.size + n_lag]
+    r = np.array([np.dot(x[: x.size - k], x[k:]) / x.size for k in range(n_lag + 1)])
+    var = r[0] * h2[0] + 2.0 * np.dot(r[1:], h2[1:])
+    return float(np.sqrt(max(var, 0.1 * r[0] * h2[0])))
+
+
+def precontact_sensor_sd(obs: Observation, cfc: str | float | None) -> float | None:
+    """Sensor-noise sd of the filtered channel (m/s^2) from its pre-contact samples, or None.
+
+    :func:`filtered_noise_sd` of the samples before the window start. None when
+    fewer than :data:`MIN_PRECONTACT_SAMPLES` samples precede the window.
+    """
+    g = obs.grid
+    n_pre = int(np.floor((obs.window[0] - g.t0_s) / g.dt_s + 1e-9))
+    if n_pre < MIN_PRECONTACT_SAMPLES:
+        return None
+    sd = filtered_noise_sd(obs.values[:n_pre], g.dt_s, cfc)
+    return sd if sd > 0 else None
 
 
 class LogPosterior:

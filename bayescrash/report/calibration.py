@@ -62,13 +62,19 @@ def plot_predictive(result, name: str, ax=None):
 
 
 def plot_residuals(result, name: str, ax=None):
-    """Residuals data - posterior mean model over time, with the +-2 sigma noise band."""
+    """Residuals data - posterior mean model over time, with the +-2 sd noise band."""
     fig, ax = _axes(ax)
     ch = _channel(result, name)
     resid = ch.data - _draws(result.idata, f"{name}_model").mean(axis=0)
-    sigma = float(np.asarray(result.idata.posterior[ch.sigma_name]).mean())
+    params = {
+        base: float(np.asarray(result.idata.posterior[f"{base}_{ch.obs.channel_id}"]).mean())
+        for base in ch.noise.parameters
+    }
+    sd = ch.noise.marginal_sd(ch.data.size, params)
     t_ms = 1e3 * ch.times
-    ax.axhspan(-2 * sigma, 2 * sigma, color="C1", alpha=0.2, label="+-2 sigma (posterior mean)")
+    ax.fill_between(
+        t_ms, -2 * sd, 2 * sd, color="C1", alpha=0.2, label="+-2 sd of the residual model"
+    )
     ax.plot(t_ms, resid, "k.-", ms=3, lw=0.6, label="residual")
     ax.axhline(0.0, color="0.5", lw=0.8)
     ax.set(

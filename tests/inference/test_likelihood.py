@@ -36,7 +36,8 @@ def model():
 @pytest.fixture(scope="module")
 def likelihood(model):
     rec = synthetic_recording(model, TRUTH, np.random.default_rng(0))
-    return CrashLikelihood(model, observations_from_recording(rec, ["m1", "m2"]))
+    obs = observations_from_recording(rec, ["m1", "m2"])
+    return CrashLikelihood(model, obs, LikelihoodConfig(noise="ar1"))
 
 
 def test_ar1_equals_multivariate_normal():
@@ -137,17 +138,26 @@ def test_static_crush_term(model):
     crush_model = _CrushModel(model.vehicle)
     rec = synthetic_recording(crush_model, TRUTH, np.random.default_rng(0), masses=("m2",))
     obs = observations_from_recording(rec)
-    lik = CrashLikelihood(crush_model, obs, static_crush_mm=np.array([400.0, 500.0]))
+    ar1 = LikelihoodConfig(noise="ar1")
+    lik = CrashLikelihood(crush_model, obs, ar1, static_crush_mm=np.array([400.0, 500.0]))
     assert lik.crush_observed_m == pytest.approx(0.45)
+    # sd: 10 mm measurement and the profile's spread (sd of 400 and 500 mm) in quadrature
+    sd = np.hypot(0.010, np.std([0.4, 0.5], ddof=1))
+    assert lik.crush_sd_m == pytest.approx(sd)
     theta = np.r_[TRUTH, 8.0, 0.6][None, :]
     pw = lik.pointwise(theta)
     assert pw["static_crush"].shape == (1, 1)
     sim = crush_model.simulate(TRUTH[None], lik.sim_grid)["permanent_crush_m"][0]
-    expected = scipy.stats.norm(0.45, 0.010).logpdf(sim)
+    expected = scipy.stats.norm(0.45, sd).logpdf(sim)
     assert pw["static_crush"][0, 0] == pytest.approx(expected)
-    off = CrashLikelihood(crush_model, obs, LikelihoodConfig(static_crush=False), [400.0])
+    off_config = LikelihoodConfig(noise="ar1", static_crush=False)
+    off = CrashLikelihood(crush_model, obs, off_config, [400.0])
     assert off.crush_observed_m is None and "static_crush" not in off.pointwise(theta)
-    assert CrashLikelihood(model, obs, static_crush_mm=[400.0]).crush_observed_m is None
+    # an elastic model predicts no permanent crush and is scored on it all the same;
+    # one crush value gets the smallest allowance, 5% of the crush
+    elastic = CrashLikelihood(model, obs, ar1, static_crush_mm=[400.0])
+    term = elastic.pointwise(np.r_[TRUTH, 8.0, 0.6][None, :])["static_crush"][0, 0]
+    assert term == pytest.approx(scipy.stats.norm(0.4, np.hypot(0.010, 0.020)).logpdf(0.0))
 
 
 def test_channel_choices():

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from bayescrash.inference.designs import get_design
-from bayescrash.inference.likelihood import CrashLikelihood
+from bayescrash.inference.likelihood import CrashLikelihood, LikelihoodConfig
 from bayescrash.inference.lsq import fit_least_squares
 from bayescrash.inference.observations import observations_from_recording
 from bayescrash.inference.synthetic import synthetic_recording
@@ -19,7 +19,8 @@ from bayescrash.model.vehicle import Vehicle
 def test_lsq_recovers_noiseless_parameters(truth):
     model = CrashModel(Vehicle(430.0, 1289.0, 15.86))
     rec = synthetic_recording(model, np.array(truth), np.random.default_rng(0), noise_fraction=0.0)
-    lik = CrashLikelihood(model, observations_from_recording(rec, ["m1", "m2"]))
+    obs = observations_from_recording(rec, ["m1", "m2"])
+    lik = CrashLikelihood(model, obs, LikelihoodConfig(noise="ar1"))
     space = get_design("default").resolve(lik.parameter_specs())
     res = fit_least_squares(lik, space, np.random.default_rng(1), n_starts=3)
     np.testing.assert_allclose(res.theta, truth, rtol=1e-4)

@@ -10,6 +10,7 @@ import pytest
 from bayescrash.errors import ConvergenceWarning
 from bayescrash.inference.calibrate import calibrate
 from bayescrash.inference.convergence import az, chain_stats
+from bayescrash.inference.likelihood import LikelihoodConfig
 from bayescrash.inference.sampler import SamplerSettings, burn_and_thin, progress_enabled
 from bayescrash.inference.synthetic import synthetic_recording
 from bayescrash.model.crash_model import CrashModel
@@ -17,6 +18,7 @@ from bayescrash.model.vehicle import Vehicle
 
 TRUTH = np.array([2.2e6, 1.3e6, 7.0e4, 8.0e3])
 SHORT = SamplerSettings(min_steps=200, max_steps=200, chunk=100)
+AR1 = LikelihoodConfig(noise="ar1")
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +29,8 @@ def recording():
 
 @pytest.fixture(scope="module")
 def result(recording):
-    return calibrate(recording, ["m1", "m2"], seed=11)
+    # the recording's noise is AR(1): calibrate with the generator's own noise model
+    return calibrate(recording, ["m1", "m2"], seed=11, likelihood_config=AR1)
 
 
 def test_recovers_known_parameters(result):
@@ -70,12 +73,18 @@ def test_same_seed_gives_identical_draws_and_short_run_is_flagged(recording, tmp
     runs = []
     for _ in range(2):
         with pytest.warns(ConvergenceWarning, match="NOT CONVERGED"):
-            runs.append(calibrate(recording, ["m2"], seed=5, sampler=SHORT, n_starts=1))
+            runs.append(
+                calibrate(
+                    recording, ["m2"], seed=5, sampler=SHORT, n_starts=1, likelihood_config=AR1
+                )
+            )
     a, b = (r.idata.posterior for r in runs)
     for name in ("k1", "c2", "sigma_m2", "rho_m2"):
         np.testing.assert_array_equal(a[name].values, b[name].values)
     with pytest.warns(ConvergenceWarning):
-        other = calibrate(recording, ["m2"], seed=6, sampler=SHORT, n_starts=1)
+        other = calibrate(
+            recording, ["m2"], seed=6, sampler=SHORT, n_starts=1, likelihood_config=AR1
+        )
     assert not np.array_equal(other.idata.posterior["k1"].values, a["k1"].values)
     assert runs[0].summary["converged"] is False
     paths = runs[0].save(tmp_path)

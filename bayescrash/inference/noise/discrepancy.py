@@ -1,0 +1,270 @@
+"""Sensor noise plus a Gaussian-process model discrepancy (``--noise gp``).
+
+The residual of a channel is sensor noise (independent, with the sd measured on the
+pre-contact samples) plus a smooth discrepancy: a Matern-5/2 process ``delta_v(t)`` on the
+velocity, zero at first contact, whose derivative is the acceleration discrepancy.
+One covariance spans the acceleration and velocity samples of the channel.
+See docs/calibration.md#sensor-noise-and-model-discrepancy.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from bayescrash.errors import InvalidParameterError
+from bayescrash.inference.noise._gp_kernel import gp_terms
+from bayescrash.inference.noise.base import (
+    LOG_SQRT_2PI,
+    ChannelLayout,
+    NoiseModel,
+    register_noise_model,
+)
+from bayescrash.model.physics.base import ParameterSpec
+from bayescrash.model.priors import LogNormal, TruncatedNormal
+
+#: Prior scale of the velocity discrepancy amplitude (m/s): half-normal.
+DISC_SD_PRIOR_MPS = 0.5
+#: Prior median (s) and log-sd of the discrepancy time scale.
+DISC_TIME_MEDIAN_S = 0.010
+DISC_TIME_LOG_SD = 0.6
+#: Bounds of the discrepancy time scale (s).
+DISC_TIME_BOUNDS_S = (0.002, 0.08)
+#: Sensor-noise sd of the filtered acceleration (m/s^2) when the recording has too few
+#: pre-contact samples: about 0.1 g of raw noise at 10 kHz after CFC60.
+DEFAULT_SENSOR_SD = 0.2
+#: Independent sd of each velocity sample (m/s): integrated sensor noise and offset.
+VELOCITY_FLOOR_MPS = 0.02
+#: Length of one leave-one-block-out unit (s).
+LOO_BLOCK_S = 0.010
+_JITTER = 1e-9
+
+
+def matern52_blocks(ta: np.ndarray, tv: np.ndarray, t_ref: float, length: np.ndarray) -> np.ndarray:
+    """Unit-amplitude covariance of ``[delta_a(ta); delta_v(tv)]`` given ``delta_v(t_ref) = 0``.
+
+    ``delta_v`` is a Matern-5/2 process with variance 1 and time scale ``length``;
+    ``delta_a`` is its derivative.
+
+    Parameters
+    ----------
+    ta : ndarray, shape (m_a,)
+        Acceleration sample times (s).
+    tv : ndarray, shape (m_v,)
+        Velocity sample times (s).
+    t_ref : float
+        Time at which the velocity discrepancy is zero (first contact).
+    length : ndarray, shape (n_sets,)
+        Time scales (s).
+
+    Returns
+    -------
+    ndarray, shape (n_sets, m_a + m_v, m_a + m_v)
+        Covariance in (m/s^2)^2, (m/s^2)(m/s) and (m/s)^2 blocks per unit amplitude.
+    """
+    ell = np.asarray(length, dtype=float).reshape(-1, 1, 1)
+    t = np.concatenate([ta, tv, [t_ref]])
+    is_acc = np.concatenate([np.ones(ta.size, bool), np.zeros(tv.size + 1, bool)])
+    tau = t[:, None] - t[None, :]
+    u = np.sqrt(5.0) * np.abs(tau)[None] / ell
+    e = np.exp(-u)
+    k_vv = (1.0 + u + u * u / 3.0) * e
+    k_av = -(5.0 * tau[None] / (3.0 * ell * ell)) * (1.0 + u) * e  # d k / d t
+    k_aa = (5.0 / (3.0 * ell * ell)) * (1.0 + u - u * u) * e  # d2 k / dt dt'
+    ai, aj = is_acc[:, None], is_acc[None, :]
+    full = np.where(ai & aj, k_aa, np.where(ai, k_av, np.where(aj, -k_av, k_vv)))
+    g = full[:, :-1, -1]  # covariance with delta_v(t_ref); its variance is 1
+    return full[:, :-1, :-1] - g[:, :, None] * g[:, None, :]
+
+
+@register_noise_model
+class GPDiscrepancy(NoiseModel):
+    """Measured sensor noise plus a Matern-5/2 velocity discrepancy (``disc_sd``, ``disc_time``).
+
+    Bind it to a channel (:meth:`bind`) before use: the covariance depends on the
+    sample times. Residual vectors are the acceleration samples followed by the
+    velocity samples of the layout (or the acceleration samples alone).
+    """
+
+    name = "gp"
+    description = (
+        "sensor noise (measured on the pre-contact samples) plus a Gaussian-process "
+        "model discrepancy on velocity and acceleration (disc_sd, disc_time per channel)"
+    )
+    parameters = ("disc_sd", "disc_time")
+    supports_velocity = True
+
+    def __init__(self, layout: ChannelLayout | None = None) -> None:
+        self.layout = layout
+
+    def bind(self, layout: ChannelLayout) -> GPDiscrepancy:
+        """A copy that knows the channel's sample times."""
+        return GPDiscrepancy(layout)
+
+    def _layout(self) -> ChannelLayout:
+        if self.layout is None:
+            raise InvalidParameterError("the gp noise model must be bound to a channel layout")
+        return self.layout
+
+    @property
+    def sensor_sd(self) -> float:
+        """Sensor-noise sd of the filtered acceleration (m/s^2): measured or the default."""
+        lay = self._layout()
+        return lay.sensor_sd if lay.sensor_sd is not None else DEFAULT_SENSOR_SD
+
+    def parameter_specs(self, channel_id, scale, sigma_fraction):
+        """Discrepancy amplitude (half-normal) and time scale (log-normal)."""
+        self._layout()
+        return (
+            ParameterSpec(
+                f"disc_sd_{channel_id}",
+                "m/s",
+                1e-3,
+                5.0,
+                TruncatedNormal(0.0, DISC_SD_PRIOR_MPS, 1e-3, 5.0),
+                f"model-discrepancy amplitude of channel {channel_id} (velocity)",
+            ),
+            ParameterSpec(
+                f"disc_time_{channel_id}",
+                "s",
+                *DISC_TIME_BOUNDS_S,
+                LogNormal(DISC_TIME_MEDIAN_S, DISC_TIME_LOG_SD, *DISC_TIME_BOUNDS_S),
+                f"model-discrepancy time scale of channel {channel_id}",
+            ),
+        )
+
+    # -- covariance -----------------------------------------------------------------
+    def _sizes(self, m: int) -> tuple[np.ndarray, np.ndarray]:
+        lay = self._layout()
+        if m == lay.acc_times.size + lay.vel_times.size:
+            return lay.acc_times, lay.vel_times
+        if m == lay.acc_times.size:
+            return lay.acc_times, lay.vel_times[:0]
+        raise InvalidParameterError(
+            f"residual of length {m} does not match the layout "
+            f"({lay.acc_times.size} acceleration + {lay.vel_times.size} velocity samples)"
+        )
+
+    def covariance(self, m: int, params: Mapping[str, np.ndarray]) -> np.ndarray:
+        """Covariance of a residual vector of length ``m``, shape (n_sets, m, m)."""
+        ta, tv = self._sizes(m)
+        amp = np.atleast_1d(np.asarray(params["disc_sd"], dtype=float))
+        ell = np.atleast_1d(np.asarray(params["disc_time"], dtype=float))
+        n = max(amp.size, ell.size)
+        amp, ell = (np.broadcast_to(x, (n,)) for x in (amp, ell))
+        cov = amp[:, None, None] ** 2 * matern52_blocks(ta, tv, self._layout().t_ref, ell)
+        diag = np.concatenate([np.ones(ta.size), np.zeros(tv.size)])
+        floor = diag * self.sensor_sd**2 + (1 - diag) * VELOCITY_FLOOR_MPS**2
+        idx = np.arange(m)
+        cov[:, idx, idx] += floor[None, :] + _JITTER * (1.0 + cov[:, idx, idx])
+        return cov
+
+    def pointwise(self, resid, params):
+        """Sequential conditionals ``log p(r_i | r_<i)`` (they sum to the joint)."""
+        resid = np.ascontiguousarray(np.atleast_2d(resid), dtype=float)
+        ta, tv = self._sizes(resid.shape[1])
+        n = resid.shape[0]
+        amp, ell = (
+            np.ascontiguousarray(np.broadcast_to(np.asarray(params[k], dtype=float), (n,)))
+            for k in ("disc_sd", "disc_time")
+        )
+        times = np.concatenate([ta, tv])
+        is_acc = np.arange(times.size) < ta.size
+        return gp_terms(
+            resid,
+            times,
+            is_acc,
+            self._layout().t_ref,
+            np.full(n, self.sensor_sd),
+            amp,
+            ell,
+            VELOCITY_FLOOR_MPS,
+            _JITTER,
+        )
+
+    def loo_units(self, resid, params):
+        """Leave-one-block-out log densities ``log p(r_B | r_-B)`` of 10 ms blocks."""
+        resid = np.atleast_2d(resid)
+        m = resid.shape[1]
+        blocks = self.unit_blocks(m)
+        cov = self.covariance(m, params)
+        chol = np.linalg.cholesky(cov)
+        eye = np.broadcast_to(np.eye(m), cov.shape)
+        linv = _forward_solve_matrix(chol, eye)
+        prec = np.einsum("skm,skn->smn", linv, linv)
+        pr = np.einsum("smn,sn->sm", prec, resid)
+        out = np.empty((resid.shape[0], len(blocks)))
+        for j, b in enumerate(blocks):
+            pb = prec[:, b][:, :, b]
+            lb = np.linalg.cholesky(pb)
+            w = _forward_solve(lb, pr[:, b])  # e' Pb e with e = Pb^-1 (P r)_B
+            logdet_pb = 2.0 * np.log(np.diagonal(lb, axis1=1, axis2=2)).sum(axis=1)
+            out[:, j] = -0.5 * (w * w).sum(axis=1) + 0.5 * logdet_pb - b.size * LOG_SQRT_2PI
+        return out
+
+    def unit_blocks(self, m: int) -> list[np.ndarray]:
+        """Indices of the residual vector in each leave-out block (10 ms of time)."""
+        ta, tv = self._sizes(m)
+        t = np.concatenate([ta, tv])
+        edges = np.arange(t.min(), t.max() + LOO_BLOCK_S, LOO_BLOCK_S)
+        which = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, None)
+        return [np.flatnonzero(which == k) for k in np.unique(which)]
+
+    def unit_times(self, m: int, times: np.ndarray | None = None) -> np.ndarray:
+        """Mean time of each leave-out block (s), shape (n_units,)."""
+        ta, tv = self._sizes(m)
+        t = np.concatenate([ta, tv])
+        return np.array([t[b].mean() for b in self.unit_blocks(m)])
+
+    def whiten(self, resid, params):
+        """Cholesky-whitened residuals ``L^-1 r`` (iid N(0, 1) when the model holds)."""
+        resid = np.asarray(resid, dtype=float)
+        chol = np.linalg.cholesky(self.covariance(resid.size, params))
+        return _forward_solve(chol, resid[None, :])[0]
+
+    def simulate(self, rng, n, params):
+        """One draw of sensor noise plus discrepancy at the layout's samples, shape (n,)."""
+        chol = np.linalg.cholesky(self.covariance(n, params))[0]
+        return chol @ rng.standard_normal(n)
+
+    def discrepancy_mean(self, resid, params) -> np.ndarray:
+        """Posterior mean of the discrepancy (without sensor noise) given residuals (m,)."""
+        resid = np.asarray(resid, dtype=float)
+        cov = self.covariance(resid.size, params)[0]
+        noise = replace_amp(params, 0.0)
+        floor = self.covariance(resid.size, noise)[0]
+        return (cov - floor) @ np.linalg.solve(cov, resid)
+
+    def estimate(self, resid, scale):
+        """Discrepancy amplitude from the residual RMS above the sensor noise."""
+        lay = self._layout()
+        resid = np.asarray(resid, dtype=float)
+        ra = resid[: lay.acc_times.size]
+        var_a = max(float(np.mean(ra * ra)) - self.sensor_sd**2, 1e-6)
+        amp = np.sqrt(var_a * 3.0 * DISC_TIME_MEDIAN_S**2 / 5.0)
+        return {"disc_sd": float(np.clip(amp, 2e-3, 4.0)), "disc_time": DISC_TIME_MEDIAN_S}
+
+    def marginal_sd(self, m: int, params: Mapping[str, float]) -> np.ndarray:
+        """Sd of each residual sample (sensor noise plus discrepancy), shape (m,)."""
+        return np.sqrt(np.diagonal(self.covariance(m, params)[0]))
+
+
+def replace_amp(params: Mapping[str, np.ndarray], value: float) -> dict:
+    """``params`` with the discrepancy amplitude replaced (0 keeps sensor noise only)."""
+    out = dict(params)
+    out["disc_sd"] = np.zeros_like(np.asarray(params["disc_sd"], dtype=float)) + value
+    return out
+
+
+def _forward_solve(chol: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Solve ``L x = b`` for batched lower-triangular L (n, m, m) and b (n, m)."""
+    return np.linalg.solve(chol, rhs[..., None])[..., 0]
+
+
+def _forward_solve_matrix(chol: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Solve ``L X = B`` for batched L (n, m, m) and B (n, m, k)."""
+    return np.linalg.solve(chol, rhs)
+
+
+__all__ = ["GPDiscrepancy", "matern52_blocks", "replace_amp"]
