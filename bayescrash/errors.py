@@ -71,6 +71,14 @@ class PlausibilityError(RecordingError):
     """A recording fails a plausibility check under ``--strict``."""
 
 
+class CheckpointError(BayescrashInputError):
+    """A sampler checkpoint cannot be read (``--resume``; delete it or run without)."""
+
+
+class CheckpointMismatchError(CheckpointError):
+    """``--resume`` found a checkpoint of a different problem (recording, options, seed)."""
+
+
 class SamplerStartError(BayescrashError):
     """The sampler found no finite starting point (a fault of the fit, exit status 1)."""
 

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from bayescrash.inference.assembly import assemble
+from bayescrash.inference.checkpoint import Checkpoint
 from bayescrash.inference.convergence import (
     ConvergenceReport,
     assess_convergence,
@@ -194,6 +195,7 @@ def calibrate(
     n_starts: int = DEFAULT_STARTS,
     quick: bool = False,
     rng: np.random.Generator | None = None,
+    checkpoint: Checkpoint | None = None,
 ) -> CalibrationResult:
     """Calibrate the paper's model (plus ``extensions``) against a recording.
 
@@ -220,6 +222,10 @@ def calibrate(
     quick : bool
         Short capped run for smoke tests (2 starts, at most 1,500 steps).
     rng : np.random.Generator, optional
+    checkpoint : Checkpoint, optional
+        Save the sampler's state at every chunk boundary; with ``checkpoint.resume``
+        continue a killed run from it (the result equals an uninterrupted run's).
+        See docs/reliability.md#checkpoint-and-resume.
 
     Returns
     -------
@@ -247,7 +253,13 @@ def calibrate(
             return space.to_unconstrained(space.sample_prior(rng, n))
 
         chain = run_ensemble(
-            LogPosterior(lik, space), u0, rng, settings, space.unconstrained_bounds(), prior_starts
+            LogPosterior(lik, space),
+            u0,
+            rng,
+            settings,
+            space.unconstrained_bounds(),
+            prior_starts,
+            checkpoint,
         )
         report = assess_convergence(chain, space.names)
         warn_if_not_converged(report)

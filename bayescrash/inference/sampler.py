@@ -22,6 +22,13 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from bayescrash.errors import InvalidParameterError, SamplerStartError
+from bayescrash.inference.checkpoint import (
+    Checkpoint,
+    SamplerState,
+    load_state,
+    problem_key,
+    save_state,
+)
 from bayescrash.inference.convergence import RULE, ConvergenceRule, chain_stats
 
 #: Named emcee move mixtures.
@@ -280,6 +287,32 @@ def _settled(sampler, tau, tau_old, settings: SamplerSettings) -> bool:
     return rule.mixed(chain_stats(np.swapaxes(sampler.get_chain()[burn::thin], 0, 1)))
 
 
+def _run_key(checkpoint: Checkpoint, settings: SamplerSettings, n_walkers: int, u0, rng) -> str:
+    """The caller's problem key plus everything the sampler itself depends on.
+
+    The wall-clock cap and the progress bar do not change the chain, so they are left out
+    (a resumed run may take another ``--max-wall``).
+    """
+    fields = {k: v for k, v in vars(settings).items() if k not in ("progress", "max_wall_s")}
+    return problem_key(
+        checkpoint.key, fields, n_walkers, np.asarray(u0, dtype=float), rng.bit_generator.state
+    )
+
+
+def _restore(sampler: emcee.EnsembleSampler, saved: SamplerState) -> emcee.State:
+    """Put a saved chain into ``sampler``'s backend; the state to continue from."""
+    backend = sampler.backend
+    backend.chain = np.array(saved.chain, dtype=backend.dtype)
+    backend.log_prob = np.array(saved.log_prob, dtype=backend.dtype)
+    backend.accepted = np.array(saved.accepted, dtype=backend.dtype)
+    backend.iteration = saved.iteration
+    backend.random_state = saved.emcee_state
+    sampler.random_state = saved.emcee_state
+    return emcee.State(
+        saved.chain[-1].copy(), log_prob=saved.log_prob[-1].copy(), random_state=saved.emcee_state
+    )
+
+
 def run_ensemble(
     log_prob: Callable[[np.ndarray], np.ndarray],
     u0: np.ndarray,
@@ -287,6 +320,7 @@ def run_ensemble(
     settings: SamplerSettings | None = None,
     bounds: tuple[np.ndarray, np.ndarray] | None = None,
     fallback: Callable[[int], np.ndarray] | None = None,
+    checkpoint: Checkpoint | None = None,
 ) -> ChainResult:
     """Sample ``log_prob`` with emcee until converged or capped.
 
@@ -304,31 +338,70 @@ def run_ensemble(
     fallback : callable, optional
         ``fallback(n)`` -> (n, n_dim) starting candidates (prior draws) used when the
         ball around the seed has no finite density.
+    checkpoint : Checkpoint, optional
+        Save the run to ``checkpoint.path`` at every chunk boundary and when it stops;
+        with ``checkpoint.resume`` continue from that file when it exists (its key must
+        match: same problem, settings, seed point and generator state). ``rng`` is left
+        in the state an uninterrupted run leaves it in, so the result is the same.
 
     Returns
     -------
     ChainResult
+
+    Raises
+    ------
+    CheckpointMismatchError, CheckpointError
+        ``checkpoint.resume`` and the file belongs to another problem or is unreadable.
     """
     settings = settings or SamplerSettings()
     n_dim = int(np.size(u0))
     n_walkers = settings.walkers(n_dim)
-    pos = initial_ball(u0, n_walkers, settings.init_scale, rng, log_prob, bounds, fallback)
+    key, saved = "", None
+    if checkpoint is not None:
+        key = _run_key(checkpoint, settings, n_walkers, u0, rng)
+        if checkpoint.resume and Path(checkpoint.path).exists():
+            saved = load_state(checkpoint.path, key)
     sampler = emcee.EnsembleSampler(
         n_walkers, n_dim, log_prob, moves=MOVES[settings.moves](), vectorize=True
     )
-    sampler.random_state = np.random.RandomState(int(rng.integers(2**32))).get_state()
+    if saved is None:
+        state = initial_ball(u0, n_walkers, settings.init_scale, rng, log_prob, bounds, fallback)
+        sampler.random_state = np.random.RandomState(int(rng.integers(2**32))).get_state()
+        tau_old, wall_checkpoint, wall_before, stopped_by = None, settings.min_steps, 0.0, ""
+    else:  # continue where the saved run stopped, sample for sample
+        rng.bit_generator.state = saved.generator_state
+        state = _restore(sampler, saved)
+        tau_old, wall_checkpoint = saved.tau_old, saved.wall_checkpoint
+        wall_before, stopped_by = saved.wall_s, saved.stopped_by
+    generator_state = rng.bit_generator.state  # rng is not drawn from below
+
+    def save(stopped: str) -> None:
+        if checkpoint is not None:
+            wall_s = wall_before + time.perf_counter() - t_start
+            state_ = SamplerState(
+                sampler.get_chain(),
+                sampler.get_log_prob(),
+                np.asarray(sampler.backend.accepted),
+                sampler.random_state,
+                generator_state,
+                tau_old,
+                wall_checkpoint,
+                wall_s,
+                stopped,
+            )
+            save_state(checkpoint.path, key, state_)
+
     t_start = time.perf_counter()
-    stopped_by, tau_old, state = "max_steps", None, pos
-    checkpoint = settings.min_steps  # the wall cap is read only here (doubling step counts)
     bar = tqdm(
         total=settings.max_steps,
+        initial=sampler.iteration,
         disable=not progress_enabled(settings.progress),
         desc="sampling",
         unit="step",
         leave=False,
     )
     try:
-        while sampler.iteration < settings.max_steps:
+        while not stopped_by and sampler.iteration < settings.max_steps:
             first = sampler.iteration == 0
             n = settings.min_steps if first else settings.chunk
             n = min(n, settings.max_steps - sampler.iteration)
@@ -341,14 +414,19 @@ def run_ensemble(
                 stopped_by = "converged"
                 break
             tau_old = tau
-            if sampler.iteration >= checkpoint:
-                checkpoint *= 2
-                if time.perf_counter() - t_start > settings.max_wall_s:
+            if sampler.iteration >= wall_checkpoint:
+                wall_checkpoint *= 2
+                if wall_before + time.perf_counter() - t_start > settings.max_wall_s:
                     stopped_by = "max_wall_s"
                     break
+            if sampler.iteration < settings.max_steps:
+                save("")  # a chunk boundary: a killed run resumes from here
+        if saved is None or not saved.stopped_by:
+            stopped_by = stopped_by or "max_steps"
+            save(stopped_by)
     finally:
         bar.close()
-    wall = time.perf_counter() - t_start
+    wall = wall_before + time.perf_counter() - t_start
     tau = _tau(sampler)
     burn, thin = burn_and_thin(tau, sampler.iteration)
     return ChainResult(
