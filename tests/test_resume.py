@@ -5,6 +5,12 @@ See docs/reliability.md#checkpoint-and-resume.
 
 from __future__ import annotations
 
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -144,3 +150,125 @@ def test_unreadable_checkpoint_is_a_named_error(tmp_path):
             _gauss, np.zeros(3), np.random.default_rng(3), SETTINGS,
             checkpoint=Checkpoint(path, "p", resume=True),
         )  # fmt: skip
+
+
+# -- the command line --------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def csv_path(tmp_path_factory, make_pulse):
+    from bayescrash.recordings import write_recording_csv
+
+    path, _ = write_recording_csv(make_pulse(3), tmp_path_factory.mktemp("rec") / "pulse.csv")
+    return path
+
+
+def _argv(csv, out, *extra):
+    return [str(csv), "--quick", "--max-steps", "900", "--max-wall", "600", "--seed", "4",
+            "--no-figures", "--out", str(out), *extra]  # fmt: skip
+
+
+def _posterior(out):
+    from bayescrash.inference.convergence import az
+
+    idata = az.from_netcdf(str(out / "posterior.nc"))
+    groups = ("posterior", "log_likelihood", "posterior_predictive")
+    return {(g, v): np.asarray(idata[g][v]) for g in groups for v in idata[g].data_vars}
+
+
+@pytest.mark.slow
+def test_killed_calibration_resumes_to_the_uninterrupted_chain(csv_path, tmp_path, capsys):
+    """SIGKILL after a checkpoint, ``--resume``: the same chain, sample for sample (~45 s)."""
+    from bayescrash.cli.calibrate import main
+
+    whole, killed = tmp_path / "whole", tmp_path / "killed"
+    # --resume without a checkpoint: a notice, then an ordinary run from scratch
+    assert main(_argv(csv_path, whole, "--resume")) == 0
+    assert "no checkpoint" in capsys.readouterr().err
+    assert not (tmp_path / "whole.checkpoint").exists()  # deleted after the save
+
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "CI": "1"}
+    command = [sys.executable, "-m", "bayescrash.calibrate", *_argv(csv_path, killed)]
+    proc = subprocess.Popen(command, env=env, cwd=tmp_path, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE)  # fmt: skip
+    saved = tmp_path / "killed.checkpoint" / "calibrate.npz"
+    deadline = time.monotonic() + 300
+    try:
+        while not saved.exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert saved.exists(), proc.stderr.read().decode() if proc.poll() is not None else ""
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        proc.stderr.close()
+    assert proc.returncode == -signal.SIGKILL
+    assert not killed.exists()  # nothing half-written
+    with np.load(saved) as data:
+        steps_at_kill, stopped = data["chain"].shape[0], str(data["stopped_by"])
+    assert stopped == "" and 300 <= steps_at_kill < 900
+
+    assert main(_argv(csv_path, killed, "--resume")) == 0
+    assert "resuming from the checkpoint" in capsys.readouterr().err
+    assert not (tmp_path / "killed.checkpoint").exists()
+    a, b = _posterior(whole), _posterior(killed)
+    assert a.keys() == b.keys()
+    assert all(np.array_equal(a[k], b[k]) for k in a)
+    sa, sb = (json.loads((d / "summary.json").read_text()) for d in (whole, killed))
+    assert sa["n_steps"] == sb["n_steps"] == 900 and sa["parameters"] == sb["parameters"]
+    print(f"killed after {steps_at_kill} of 900 steps; resumed equals uninterrupted")
+
+
+def test_mismatched_checkpoint_exits_2_before_any_computation(csv_path, tmp_path, capsys):
+    from bayescrash.cli.calibrate import main
+    from bayescrash.cli.resume import PROBLEM
+
+    out = tmp_path / "out"
+    folder = tmp_path / "out.checkpoint"
+    folder.mkdir()
+    (folder / PROBLEM).write_text(json.dumps({"key": "0" * 64, "command": ["calibrate", "x"]}))
+    t0 = time.perf_counter()
+    assert main(_argv(csv_path, out, "--resume")) == 2
+    err = capsys.readouterr().err
+    assert "error" in err and "different problem" in err and "calibrate x" in err
+    assert time.perf_counter() - t0 < 10 and not out.exists()
+    assert (folder / PROBLEM).is_file()  # the other problem's checkpoint is kept
+    assert not (tmp_path / "out.lock").exists()
+
+
+def test_other_seed_is_another_problem(csv_path, tmp_path):
+    import argparse
+
+    from bayescrash.cli.calibrate import build_parser
+    from bayescrash.cli.resume import run_key
+
+    def key(*extra):
+        args: argparse.Namespace = build_parser().parse_args(_argv(csv_path, tmp_path, *extra))
+        return run_key("calibrate", args, [csv_path])
+
+    base = key()
+    assert key("--resume", "--max-wall", "5", "--out", str(tmp_path / "x")) == base
+    assert key("--seed", "5") != base and key("--prior", "weak_damping") != base
+    copy = tmp_path / "copy.csv"
+    copy.write_bytes(csv_path.read_bytes().replace(b"\n", b"\r\n", 1))
+    assert run_key("calibrate", build_parser().parse_args(_argv(copy, tmp_path)), [copy]) != base
+
+
+def test_unreadable_problem_file_exits_2(csv_path, tmp_path, capsys):
+    from bayescrash.cli.calibrate import main
+
+    folder = tmp_path / "out.checkpoint"
+    folder.mkdir()
+    (folder / "problem.json").write_text("{not json")
+    assert main(_argv(csv_path, tmp_path / "out", "--resume")) == 2
+    assert "cannot be read" in capsys.readouterr().err
+
+
+def test_help_documents_resume(capsys):
+    from bayescrash.cli.calibrate import main
+
+    assert main(["--help"]) == 0
+    out = capsys.readouterr().out
+    assert "--resume" in out and "checkpoint" in out

@@ -12,7 +12,11 @@ import warnings
 from pathlib import Path
 
 from bayescrash.cli import runner
-from bayescrash.cli.options import add_channel_option, add_recording_argument
+from bayescrash.cli.options import (
+    add_channel_option,
+    add_recording_argument,
+    add_resume_option,
+)
 from bayescrash.errors import BayescrashInputError, ConvergenceWarning
 
 DEFAULT_OUT = Path("reports") / "calibrate"
@@ -30,6 +34,10 @@ EPILOG = textwrap.dedent(
          "converged": false);
       5. writes DIR/posterior.nc (ArviZ), DIR/summary.json (with ISO/TS 18571 ratings),
          figures and DIR/report.html (self-contained) with report.md.
+
+    a killed run continues with the same command plus --resume (the sampler saves
+    its state in DIR.checkpoint/ at every chunk; the result equals an uninterrupted
+    run's with the same seed, sample for sample).
 
     examples:
       python -m bayescrash.calibrate
@@ -113,6 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="short capped run (at most 1500 steps, 30 s) for a first look; may not converge",
     )
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    add_resume_option(p)
     return p
 
 
@@ -155,7 +164,10 @@ def execute(args: argparse.Namespace, parser=None) -> int:
         max_steps=args.max_steps or base.max_steps,
         max_wall_s=args.max_wall or base.max_wall_s,
     )
+    from bayescrash.cli.resume import discard_checkpoint, open_checkpoint
+
     folder = runner.output(args.out, args, [recording])
+    checkpoint = open_checkpoint("calibrate", args.out, args, [recording]).sub("calibrate")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ConvergenceWarning)
         result = calibrate(
@@ -168,6 +180,7 @@ def execute(args: argparse.Namespace, parser=None) -> int:
             tuple(args.window) if args.window else DEFAULT_WINDOW_S,
             settings,
             quick=args.quick,
+            checkpoint=checkpoint,
         )
     for w in caught:
         if not issubclass(w.category, ConvergenceWarning):
@@ -179,6 +192,7 @@ def execute(args: argparse.Namespace, parser=None) -> int:
         paths.update(write_figures(result, folder.stage))
         paths.update(write_report(result, paths, folder.stage, quick=args.quick))
     folder.commit()
+    discard_checkpoint(args.out)
     _print_report(result, folder.finals(paths))
     return 0
 

@@ -34,6 +34,21 @@ def add_channel_option(parser: argparse.ArgumentParser, verb: str = "use") -> No
     )
 
 
+def add_resume_option(parser: argparse.ArgumentParser) -> None:
+    """``--resume``: continue a killed run from its checkpoint folder ``OUT.checkpoint/``."""
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue a killed run from its checkpoint OUT.checkpoint/ (written beside "
+        "--out at every sampler chunk, deleted after a successful save); the result equals "
+        "an uninterrupted run's with the same seed, sample for sample. Give the same "
+        "recording and options (--max-wall, --no-figures and --strict may differ); a "
+        "checkpoint of another problem is refused (exit status 2); without a checkpoint "
+        "the run starts from scratch with a notice. Without --resume a leftover checkpoint "
+        "is discarded",
+    )
+
+
 #: SAE J211 channel frequency classes accepted by ``--cfc`` (and ``none``).
 CFC_CLASSES = (60, 180, 600, 1000)
 SEED_MAX = 2**32 - 1
