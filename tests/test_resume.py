@@ -178,7 +178,7 @@ def _posterior(out):
 
 @pytest.mark.slow
 def test_killed_calibration_resumes_to_the_uninterrupted_chain(csv_path, tmp_path, capsys):
-    """SIGKILL after a checkpoint, ``--resume``: the same chain, sample for sample (~45 s)."""
+    """SIGKILL after a checkpoint, ``--resume``: the same chain, sample for sample (~30 s)."""
     from bayescrash.cli.calibrate import main
 
     whole, killed = tmp_path / "whole", tmp_path / "killed"
@@ -272,3 +272,69 @@ def test_help_documents_resume(capsys):
     assert main(["--help"]) == 0
     out = capsys.readouterr().out
     assert "--resume" in out and "checkpoint" in out
+
+
+# -- the study command -------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_killed_study_resumes_to_the_uninterrupted_result(tmp_path, csv_path, capsys):
+    """SIGKILL while the second design samples, ``--resume``: the same posteriors (~40 s)."""
+    from bayescrash.cli.study import main
+    from tests.conftest import QUICK_STUDY
+
+    study = tmp_path / "quick.toml"
+    text = QUICK_STUDY.format(rec=csv_path.as_posix(), title="resume")
+    study.write_text(text.replace("max_wall_s = 3.0", "max_wall_s = 600.0"))
+    whole, killed = tmp_path / "whole", tmp_path / "killed"
+    argv = ["--study", str(study), "--quick", "--seed", "2", "--out"]
+    assert main([*argv, str(whole)]) == 0
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "CI": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "bayescrash.study", *argv, str(killed)],
+                            env=env, cwd=tmp_path, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)  # fmt: skip
+    second = tmp_path / "killed.checkpoint" / "01-strong_damping.npz"
+    deadline = time.monotonic() + 300
+    try:
+        while not second.exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert second.exists()
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == -signal.SIGKILL and not killed.exists()
+    with np.load(tmp_path / "killed.checkpoint" / "00-weak_damping.npz") as data:
+        assert str(data["stopped_by"]) != ""  # the first design had finished
+    assert main([*argv, str(killed), "--resume"]) == 0
+    assert "resuming from the checkpoint" in capsys.readouterr().err
+    assert not (tmp_path / "killed.checkpoint").exists()
+    for name in ("weak_damping", "strong_damping"):
+        a, b = (_posterior_file(d / f"posterior_{name}.nc") for d in (whole, killed))
+        assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a), name
+    sa, sb = (json.loads((d / "summary.json").read_text()) for d in (whole, killed))
+    for name in ("weak_damping", "strong_damping"):
+        assert sa[name]["posterior"] == sb[name]["posterior"], name
+
+
+def _posterior_file(path):
+    from bayescrash.inference.convergence import az
+
+    idata = az.from_netcdf(str(path))
+    return {(g, v): np.asarray(idata[g][v]) for g in idata.groups() for v in idata[g].data_vars}
+
+
+def test_study_help_documents_resume(capsys):
+    from bayescrash.cli.study import main
+
+    assert main(["--help"]) == 0
+    assert "--resume" in capsys.readouterr().out
+
+
+def test_concealed_refuses_resume(capsys):
+    from bayescrash.cli.study import main
+
+    assert main(["concealed", "--resume"]) == 2
+    assert "--resume" in capsys.readouterr().err

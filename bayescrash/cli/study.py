@@ -10,6 +10,7 @@ import textwrap
 from pathlib import Path
 
 from bayescrash.cli import concealed, runner
+from bayescrash.cli.options import add_resume_option
 
 EPILOG = textwrap.dedent(
     """\
@@ -25,6 +26,9 @@ EPILOG = textwrap.dedent(
          posterior NetCDF files and PNG figures into reports/<study>/.
     kind = "paper" replays the seed paper's chain (Table 1, the 70-140 ms mean,
     Figure 4, the regression, Tables 2 and 3) with our numbers beside the paper's.
+
+    a killed study continues with the same command plus --resume: each design's
+    sampler saves its state in DIR.checkpoint/ (finished designs are not sampled again).
 
     examples:
       python -m bayescrash.study damping            weak vs strong damping (main study)
@@ -70,6 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="short sampler runs and fewer draws (marked QUICK in the report)",
     )
+    add_resume_option(p)
     concealed.add_options(p.add_argument_group("concealed study options"))
     return p
 
@@ -87,29 +92,36 @@ def _spec(args, parser):
 def execute(args, parser) -> int:
     """Run the chosen study; returns the exit status."""
     if args.name == concealed.NAME and not args.study:
+        if args.resume:
+            parser.error(f"--resume is not for `{concealed.NAME}` (it runs no long sampler)")
         return concealed.execute(args, parser)
     if args.set_dir is not None:
         parser.error(f"SET_DIR is only for `{concealed.NAME}`")
     spec = _spec(args, parser)
     out = args.out or spec.output_dir or Path("reports") / spec.name
-    folder = runner.output(out, args, [spec.source, getattr(spec, "recording", None)])
+    from bayescrash.cli.resume import discard_checkpoint, open_checkpoint
+
+    inputs = [spec.source, getattr(spec, "recording", None)]
+    folder = runner.output(out, args, inputs)
+    checkpoint = open_checkpoint("study", out, args, inputs)
     if spec.kind == "paper":
         from bayescrash.report.paper import write_paper_report
         from bayescrash.study.paper import run_paper
 
-        parts, result = run_paper(spec, seed=args.seed, quick=args.quick)
+        parts, result = run_paper(spec, seed=args.seed, quick=args.quick, checkpoint=checkpoint)
         paths = write_paper_report(spec, parts, result, folder.stage, args.seed, args.quick)
         converged = result.converged if result is not None else True
     else:
         from bayescrash.report.study import write_study_report
         from bayescrash.study.runner import run_study, say
 
-        result = run_study(spec, seed=args.seed, quick=args.quick)
+        result = run_study(spec, seed=args.seed, quick=args.quick, checkpoint=checkpoint)
         say("writing the report")
         paths = write_study_report(result, folder.stage)
         converged = result.converged
         print(_headline(result))
     folder.commit()
+    discard_checkpoint(out)
     paths = folder.finals(paths)
     if not converged:
         print("WARNING: a sampler did NOT CONVERGE; see the report's warnings.")

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from bayescrash.inference.checkpoint import Checkpoint
 from bayescrash.inference.designs import Design
 from bayescrash.model.paper import PARAMETER_NAMES
 from bayescrash.recordings import Recording
@@ -92,6 +93,7 @@ def calibrate_design(
     seed: int,
     quick: bool = False,
     window: Sequence[float] = (0.0, 0.15),
+    checkpoint: Checkpoint | None = None,
 ) -> PosteriorOutcome:
     """Calibrate the paper's model on ``recording`` under ``design``'s priors.
 
@@ -111,6 +113,8 @@ def calibrate_design(
         Short capped run (the study's ``[sampler.quick]`` values are in ``sampler``).
     window : (float, float)
         Fit window (s).
+    checkpoint : Checkpoint, optional
+        The sampler's checkpoint (``--resume``; see docs/reliability.md).
 
     Returns
     -------
@@ -127,7 +131,7 @@ def calibrate_design(
         warnings.simplefilter("always")
         result = calibrate(
             recording, channels=list(channels) if channels else None, design=design,
-            seed=seed, window=tuple(window), **kw,
+            seed=seed, window=tuple(window), checkpoint=checkpoint, **kw,
         )  # fmt: skip
     post = result.idata.posterior
     draws = np.column_stack([np.asarray(post[n]).reshape(-1) for n in PARAMETER_NAMES])

@@ -245,7 +245,9 @@ def _prior_only(spec: StudySpec, rec: Recording, rng: np.random.Generator, n: in
     return draws, metrics
 
 
-def run_paper(spec: StudySpec, seed: int = 0, quick: bool = False) -> tuple[dict, Any]:
+def run_paper(
+    spec: StudySpec, seed: int = 0, quick: bool = False, checkpoint: Any = None
+) -> tuple[dict, Any]:
     """Run the paper study and print the replication.
 
     Returns
@@ -272,7 +274,7 @@ def run_paper(spec: StudySpec, seed: int = 0, quick: bool = False) -> tuple[dict
     vehicle = Vehicle.from_metadata(rec.metadata)
     result = None
     if bool(spec.extra.get("calibrate", True)):
-        result = run_study(spec, seed=seed, quick=quick)
+        result = run_study(spec, seed=seed, quick=quick, checkpoint=checkpoint)
         draws = {d.name: {"prior": d.prior_draws, "posterior": d.posterior.draws}
                  for d in result.designs}  # fmt: skip
         metrics = {d.name: d.metrics for d in result.designs}

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
+from bayescrash.inference.checkpoint import Checkpoint
 from bayescrash.inference.designs import Design
 from bayescrash.model.crash_model import CrashModel
 from bayescrash.model.vehicle import Vehicle
@@ -160,12 +161,15 @@ def _propagate(theta, spec, vehicle, grid, restraint, label: str) -> dict[str, n
         bar.close()
 
 
-def _design(spec, d: Design, rec, vehicle, grid, restraint, rng, quick, step) -> DesignResult:
+def _design(
+    spec, d: Design, rec, vehicle, grid, restraint, rng, quick, step, checkpoint=None
+) -> DesignResult:
     sampler = {**spec.sampler, **(spec.sampler_quick if quick else {})}
     n_prior = spec.quick_prior_draws if quick else spec.prior_draws
     step(f"calibrating under design {d.name!r} (emcee)")
     post = calibrate_design(rec, spec.channel_choices(), d, sampler, int(rng.integers(2**31)),
-                            quick, spec.fit_window_s)  # fmt: skip
+                            quick, spec.fit_window_s,
+                            checkpoint)  # fmt: skip
     status = "converged" if post.converged else "NOT CONVERGED"
     say(f"    {status}: R-hat max {post.rhat_max:.4f}, bulk ESS min {post.ess_bulk_min:.0f}, "
         f"{post.wall_s:.1f} s")  # fmt: skip
@@ -194,6 +198,7 @@ def run_study(
     seed: int = 0,
     quick: bool = False,
     step: Callable[[str], None] | None = None,
+    checkpoint: Checkpoint | None = None,
 ) -> StudyResult:
     """Run a ``kind = "designs"`` study.
 
@@ -206,6 +211,10 @@ def run_study(
         Short sampler runs and fewer prior draws (marked in the report).
     step : callable, optional
         Receives a line per step (default: printed to stderr, numbered).
+    checkpoint : Checkpoint, optional
+        A checkpoint folder: each design's sampler saves its state in
+        ``checkpoint.sub(design name)``; with ``checkpoint.resume`` a killed study
+        continues (finished designs take no step). See docs/reliability.md.
 
     Returns
     -------
@@ -223,9 +232,10 @@ def run_study(
     n_max = max(spec.quick_prior_draws if quick else spec.prior_draws, spec.posterior_draws)
     restraint = spec.restraint.sample(rng, n_max)
     results, timings = [], {}
-    for d in spec.designs:
+    for i, d in enumerate(spec.designs):
         t0 = time.perf_counter()
-        results.append(_design(spec, d, rec, vehicle, grid, restraint, rng, quick, step))
+        ck = checkpoint.sub(f"{i:02d}-{d.name}") if checkpoint is not None else None
+        results.append(_design(spec, d, rec, vehicle, grid, restraint, rng, quick, step, ck))
         timings[d.name] = time.perf_counter() - t0
     channels = recorded_channels(spec, rec, vehicle.v0_mps)
     return StudyResult(spec, quick, seed, vehicle, grid, rec, channels, results,
