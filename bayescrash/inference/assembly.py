@@ -23,7 +23,8 @@ from bayescrash.inference.observations import (
 from bayescrash.model.crash_model import CrashModel
 from bayescrash.model.vehicle import Vehicle
 from bayescrash.recordings import Recording, load_recording
-from bayescrash.recordings.plausibility import check_recording
+from bayescrash.recordings.plausibility import check_once
+from bayescrash.recordings.recording import match_channel_id
 
 
 def load_for_channels(
@@ -31,17 +32,23 @@ def load_for_channels(
 ) -> Recording:
     """A loaded recording passes through; a path is read with only the chosen channels.
 
-    A recording read from a path goes through the plausibility checks
-    (:func:`bayescrash.recordings.plausibility.check_recording`).
+    Either way the recording goes through the plausibility checks
+    (:func:`bayescrash.recordings.plausibility.check_once`: the chosen channels, or every
+    channel when ``channels`` is None; a recording checked before is not warned about
+    again).
 
     ``channels`` are choices such as ``"95:m1"`` or ``93`` (the mass part is ignored
     here); None reads every channel.
     """
-    if isinstance(recording, Recording):
-        return recording
     keys = [parse_channel_spec(str(c))[0] for c in channels] if channels else None
-    rec = load_recording(recording, keys)
-    check_recording(rec)  # plausibility warnings (errors under --strict)
+    if isinstance(recording, Recording):
+        rec = recording
+        ids = None
+        if keys is not None:
+            ids = [i for i in (match_channel_id(k, rec.channels) for k in keys) if i is not None]
+    else:
+        rec, ids = load_recording(recording, keys), None
+    check_once(rec, ids)  # plausibility warnings (errors under --strict)
     return rec
 
 

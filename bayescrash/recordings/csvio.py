@@ -207,7 +207,12 @@ def _numeric_table(text: str | bytes, names: list[str]) -> np.ndarray | None:
 
 
 def _check_last_line(text: str | bytes, n_columns: int, where: str) -> None:
-    """A file that does not end in a newline and whose last line has too few fields was cut."""
+    """The last line of a file whose other lines end in a newline must end in one too.
+
+    Without a line end, a last line with too few fields was cut: :class:`TruncatedFileError`.
+    One with every field may have lost the end of its last value (``-12.5`` cut to
+    ``-1``): a :class:`PlausibilityWarning` naming the line (an error with ``--strict``).
+    """
     if isinstance(text, bytes):
         nl, ends, comma = b"\n", (b"\n", b"\r"), b","
     else:
@@ -218,13 +223,18 @@ def _check_last_line(text: str | bytes, n_columns: int, where: str) -> None:
     if start == 0:
         return  # only a header line
     last = text[start:]
+    line_no = text.count(nl) + 1
+    shown = last.decode("latin-1") if isinstance(last, bytes) else last
     if last.count(comma) < n_columns - 1:
-        line_no = text.count(nl) + 1
-        shown = last.decode("latin-1") if isinstance(last, bytes) else last
         raise TruncatedFileError(
             f"{where}: line {line_no} is cut short ({last.count(comma) + 1} of {n_columns} "
             f"fields, no line end): {val.quote(shown)}; the file looks truncated"
         )
+    prev_start = text.rfind(nl, 0, start - 1)  # -1: the line before is the header
+    before = text[prev_start + 1 : start - 1]
+    if isinstance(before, bytes):
+        before = before.decode("latin-1")
+    val.warn_truncated(where, line_no, shown, before if prev_start >= 0 else None, stacklevel=5)
 
 
 def _channel_columns(names: list[str], where: str) -> list[tuple[int, str, str]]:

@@ -230,7 +230,11 @@ def _read_table(data: bytes, where: str, channel: str) -> tuple[np.ndarray, np.n
 
 
 def _check_cut(data: bytes, where: str, channel: str) -> None:
-    """Raise :class:`TruncatedFileError` when the file ends inside its last line."""
+    """Raise :class:`TruncatedFileError` when the file ends inside its last line.
+
+    A last line with both fields and a later time but no line end (the lines before it
+    have one) may have lost the end of its value: a warning (``--strict``: an error).
+    """
     stripped = data.rstrip(b" \t\x00")
     if not stripped or stripped.endswith((b"\n", b"\r")):
         return
@@ -243,13 +247,16 @@ def _check_cut(data: bytes, where: str, channel: str) -> None:
             cut = float(last[0]) <= float(prev[0])
         except ValueError:
             cut = False
+    line_no = stripped.count(b"\n") + 1
+    text = stripped[start:].decode("latin-1")
     if cut:
-        line_no = stripped.count(b"\n") + 1
-        text = stripped[start:].decode("latin-1")
         raise TruncatedFileError(
             f"{where}: channel {channel}: line {line_no} is cut short (no line end): "
             f"{val.quote(text)}; the file looks truncated"
         )
+    if start > 0:  # every field, but no line end: the last value may be cut short
+        previous = stripped[:start].rstrip().rsplit(b"\n", 1)[-1].decode("latin-1")
+        val.warn_truncated(f"{where}: channel {channel}", line_no, text, previous, stacklevel=4)
 
 
 def _match_header(

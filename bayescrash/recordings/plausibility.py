@@ -7,6 +7,7 @@ finding, or raises under ``strict``. See docs/reliability.md#plausibility-checks
 from __future__ import annotations
 
 import warnings
+import weakref
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -176,11 +177,17 @@ def _checked(chan: Channel) -> bool:
     return chan.quantity == "acceleration" and (not axis or axis.startswith("X"))
 
 
-def findings(recording: Recording, channels: Iterable[str] | None = None) -> list[Finding]:
-    """Every finding of every check on ``recording`` (its X-axis acceleration channels)."""
+def findings(
+    recording: Recording, channels: Iterable[str] | None = None, metadata: bool = True
+) -> list[Finding]:
+    """Every finding of every check on ``recording`` (its X-axis acceleration channels).
+
+    ``channels`` limits the channel checks (default: every channel); ``metadata=False``
+    leaves out the checks of mass, speed and crush.
+    """
     meta = recording.metadata
     where = str(meta.source or meta.title)
-    out = check_metadata(meta, where)
+    out = check_metadata(meta, where) if metadata else []
     ids = list(recording.channels) if channels is None else list(channels)
     for cid in ids:
         chan = recording.channels.get(cid)
@@ -193,7 +200,11 @@ def findings(recording: Recording, channels: Iterable[str] | None = None) -> lis
 
 
 def check_recording(
-    recording: Recording, channels: Iterable[str] | None = None, strict: bool = False
+    recording: Recording,
+    channels: Iterable[str] | None = None,
+    strict: bool = False,
+    metadata: bool = True,
+    stacklevel: int = 2,
 ) -> list[Finding]:
     """Warn (:class:`PlausibilityWarning`) per finding, or raise on the first if ``strict``.
 
@@ -202,9 +213,31 @@ def check_recording(
     PlausibilityError
         ``strict`` and at least one finding.
     """
-    found = findings(recording, channels)
+    found = findings(recording, channels, metadata)
     for f in found:
         if strict:
             raise PlausibilityError(f"{f.message} [{f.check}; --strict]")
-        warnings.warn(f.message, PlausibilityWarning, stacklevel=2)
+        warnings.warn(f.message, PlausibilityWarning, stacklevel=stacklevel)
+    return found
+
+
+#: Recording -> the channel ids :func:`check_once` has checked (metadata: once per object).
+_CHECKED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def check_once(recording: Recording, channels: Iterable[str] | None = None) -> list[Finding]:
+    """:func:`check_recording` for the channels of ``recording`` not checked before.
+
+    The pipeline calls this for every recording it is given, read from a path or passed
+    in as an object, so one recording used several times (a study's designs, a recording
+    read and then passed on) warns once per finding. A check that raises (``--strict``)
+    is not recorded.
+    """
+    ids = list(recording.channels) if channels is None else list(channels)
+    done = _CHECKED.get(recording)
+    todo = [c for c in ids if done is None or c not in done]
+    if done is not None and not todo:
+        return []
+    found = check_recording(recording, todo, metadata=done is None, stacklevel=3)
+    _CHECKED.setdefault(recording, set()).update(todo)
     return found

@@ -18,6 +18,7 @@ from bayescrash.errors import (
     DataQualityWarning,
     InvalidMetadataError,
     NonFiniteSampleError,
+    PlausibilityWarning,
     TimeAxisError,
     UnknownUnitsError,
 )
@@ -262,6 +263,35 @@ def quote(value: object, limit: int = QUOTE_LIMIT) -> str:
     if len(text) <= limit:
         return repr(value) if not isinstance(value, str) else repr(text)
     return f"{text[:limit]!r}... ({len(text) - limit} more characters)"
+
+
+def warn_truncated(
+    where: str, line_no: int, last: str, previous_line: str | None = None, stacklevel: int = 3
+) -> None:
+    """Warn about a last line with every field but no line end: its last value may be cut.
+
+    A :class:`PlausibilityWarning` (an error with ``--strict``). When the last value is
+    shorter than the last value of ``previous_line`` the message says so.
+    """
+
+    def last_value(line: str) -> str:
+        tokens = re.split(r"[,;\s]+", line.strip())
+        return tokens[-1] if tokens else ""
+
+    value = last_value(last)
+    hint = ""
+    if previous_line is not None and len(value) < len(last_value(previous_line)):
+        hint = (
+            f" (its last value {quote(value)} is shorter than the line before's "
+            f"{quote(last_value(previous_line))})"
+        )
+    warnings.warn(
+        f"{where}: line {line_no}, the last, has no line end although the lines before it "
+        f"do: {quote(last)}{hint}; the file may be truncated, its last value cut short "
+        "[truncated]",
+        PlausibilityWarning,
+        stacklevel=stacklevel,
+    )
 
 
 def warn_quality(message: str, stacklevel: int = 3) -> None:
