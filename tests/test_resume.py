@@ -229,6 +229,7 @@ def test_mismatched_checkpoint_exits_2_before_any_computation(csv_path, tmp_path
     folder = tmp_path / "out.checkpoint"
     folder.mkdir()
     (folder / PROBLEM).write_text(json.dumps({"key": "0" * 64, "command": ["calibrate", "x"]}))
+    (folder / "calibrate.npz").write_bytes(b"the other run's sampler state")
     t0 = time.perf_counter()
     assert main(_argv(csv_path, out, "--resume")) == 2
     err = capsys.readouterr().err
@@ -262,6 +263,7 @@ def test_unreadable_problem_file_exits_2(csv_path, tmp_path, capsys):
     folder = tmp_path / "out.checkpoint"
     folder.mkdir()
     (folder / "problem.json").write_text("{not json")
+    (folder / "calibrate.npz").write_bytes(b"state")
     assert main(_argv(csv_path, tmp_path / "out", "--resume")) == 2
     assert "cannot be read" in capsys.readouterr().err
 

@@ -67,7 +67,8 @@ def open_checkpoint(
     key = run_key(command, args, inputs)
     marker = folder / PROBLEM
     resume = bool(getattr(args, "resume", False))
-    if resume and marker.is_file():
+    has_state = folder.is_dir() and any(folder.glob("*.npz"))
+    if resume and marker.is_file() and has_state:
         try:
             saved = json.loads(marker.read_text())
             saved_key = str(saved["key"])
@@ -87,7 +88,7 @@ def open_checkpoint(
         return Checkpoint(folder, key, resume=True)
     if resume:
         _notice(f"--resume: no checkpoint at {folder}; starting from scratch")
-    elif folder.exists():
+    elif has_state:
         _notice(f"discarding the checkpoint of an earlier run at {folder} (see --resume)")
     shutil.rmtree(folder, ignore_errors=True)
     folder.mkdir(parents=True)

@@ -221,8 +221,9 @@ def check_recording(
     return found
 
 
-#: Recording -> the channel ids :func:`check_once` has checked (metadata: once per object).
-_CHECKED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+#: id(recording) -> the channel ids :func:`check_once` has checked (metadata: once per
+#: object); an entry goes when its recording is garbage collected.
+_CHECKED: dict[int, set[str]] = {}
 
 
 def check_once(recording: Recording, channels: Iterable[str] | None = None) -> list[Finding]:
@@ -234,10 +235,13 @@ def check_once(recording: Recording, channels: Iterable[str] | None = None) -> l
     is not recorded.
     """
     ids = list(recording.channels) if channels is None else list(channels)
-    done = _CHECKED.get(recording)
+    done = _CHECKED.get(id(recording))
     todo = [c for c in ids if done is None or c not in done]
     if done is not None and not todo:
         return []
     found = check_recording(recording, todo, metadata=done is None, stacklevel=3)
-    _CHECKED.setdefault(recording, set()).update(todo)
+    if done is None:
+        done = _CHECKED[id(recording)] = set()
+        weakref.finalize(recording, _CHECKED.pop, id(recording), None)
+    done.update(todo)
     return found
