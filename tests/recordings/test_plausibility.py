@@ -98,3 +98,60 @@ def test_cli_warns_and_strict_exits_2(tmp_path, capsys):
 
         load_for_channels(path)
     assert any(issubclass(w.category, PlausibilityWarning) for w in caught)
+
+
+def _plausibility(caught) -> list[str]:
+    return [str(w.message) for w in caught if issubclass(w.category, PlausibilityWarning)]
+
+
+def test_recording_objects_are_checked_once(tmp_path):
+    """A Recording passed in through the API is checked like a path, and warns once."""
+    from bayescrash.inference.assembly import assemble, load_for_channels
+
+    rec = _rec(_pulse(-1.0))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert load_for_channels(rec) is rec
+        load_for_channels(rec)  # the same object again: no second warning
+        load_for_channels(rec, ["accel"])
+    found = _plausibility(caught)
+    assert len(found) == 1 and "sign looks flipped" in found[0]
+    # a path: read, checked once, and the recording it gives is not checked again
+    path, _ = write_recording_csv(rec, tmp_path / "flip.csv")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        problem = assemble(path)
+        load_for_channels(problem.recording)
+    assert len(_plausibility(caught)) == 1
+    # a copy is another object: checked again; under -W error (--strict) it raises
+    copy = dataclasses.replace(rec)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", PlausibilityWarning)
+        with pytest.raises(PlausibilityWarning, match="sign"):
+            load_for_channels(copy)
+        with pytest.raises(PlausibilityWarning, match="sign"):
+            load_for_channels(copy)  # a check that raised is not recorded as done
+
+
+def test_recording_object_checks_only_the_chosen_channels():
+    from bayescrash.inference.assembly import load_for_channels
+
+    good, bad = _pulse(), dataclasses.replace(_pulse(-1.0), id="flip")
+    rec = Recording({"accel": good, "flip": bad}, _rec(good).metadata)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        load_for_channels(rec, ["accel:m2"])
+    assert _plausibility(caught) == []
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        load_for_channels(rec, ["flip:m2"])
+    assert len(_plausibility(caught)) == 1 and "channel flip" in _plausibility(caught)[0]
+
+
+def test_api_calibrate_strict_on_a_recording_object():
+    from bayescrash.inference.calibrate import calibrate
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", PlausibilityWarning)
+        with pytest.raises(PlausibilityWarning, match="sign"):
+            calibrate(_rec(_pulse(-1.0)), quick=True)

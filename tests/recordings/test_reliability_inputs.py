@@ -18,6 +18,7 @@ from bayescrash.errors import (
     DataQualityWarning,
     EncodingError,
     InvalidMetadataError,
+    PlausibilityWarning,
     RecordingError,
     TruncatedFileError,
 )
@@ -144,3 +145,41 @@ def test_two_million_rows_need_a_few_times_the_file(tmp_path):
     tracemalloc.stop()
     assert rec.channels["accel"].n_samples == n
     assert peak < 4 * size, f"peak {peak / 1e6:.0f} MB for a {size / 1e6:.0f} MB file"
+
+
+def test_csv_last_value_cut_with_every_field_warns(tmp_path):
+    """A last line cut inside its last number, every field still there: a warning."""
+    text = _csv_text()
+    cut = text[:-3]  # '-26.9015\n' -> '-26.90': two digits and the line end gone
+    with pytest.warns(PlausibilityWarning, match=r"line 61, the last, has no line end") as got:
+        rec = read_recording_csv(_write(tmp_path, cut.encode()))
+    assert "shorter than the line before" in str(got[0].message)
+    assert rec.channels["accel"].n_samples == 60
+    # complete but without the final line end (the lines before have one): warned too
+    with pytest.warns(PlausibilityWarning, match="may be truncated") as got:
+        read_recording_csv(_write(tmp_path, text.rstrip("\n").encode(), name="nonl"))
+    assert "shorter" not in str(got[0].message)
+    # CRLF line ends: the same rule
+    with pytest.warns(PlausibilityWarning, match="no line end"):
+        read_recording_csv(_write(tmp_path, cut.replace("\n", "\r\n").encode(), name="crlf"))
+    # a file with its line end reads silently
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        read_recording_csv(_write(tmp_path, text.encode(), name="whole"))
+
+
+def test_csv_cut_last_value_is_an_error_under_strict(tmp_path, capsys):
+    path = _write(tmp_path, _csv_text()[:-3].encode())
+    code = calibrate([str(path), "--strict", "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and "(--strict)" in err and "no line end" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_ev5_channel_without_final_line_end_warns(v10146_path, tmp_path):
+    folder = _copy_v10146(v10146_path, tmp_path / "v")
+    chan = folder / "v10146.095"
+    data = chan.read_bytes().rstrip(b"\r\n")
+    chan.write_bytes(data[:-2])  # the last value loses two characters, no line end
+    with pytest.warns(PlausibilityWarning, match="channel 095.*no line end"):
+        load_recording(folder, ["095"])
