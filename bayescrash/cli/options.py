@@ -39,8 +39,9 @@ def add_resume_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--resume",
         action="store_true",
-        help="continue a killed run from its checkpoint OUT.checkpoint/ (written beside "
-        "--out at every sampler chunk, deleted after a successful save); the result equals "
+        help="continue a killed run from its checkpoint, the folder DIR.checkpoint/ beside "
+        "--out DIR (written at every sampler chunk, deleted after a successful save); the "
+        "result equals "
         "an uninterrupted run's with the same seed, sample for sample. Give the same "
         "recording and options (--max-wall, --no-figures and --strict may differ); a "
         "checkpoint of another problem is refused (exit status 2); without a checkpoint "

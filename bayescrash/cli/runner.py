@@ -79,7 +79,8 @@ def _add_strict_option(parser: argparse.ArgumentParser) -> None:
         "--strict",
         action="store_true",
         help="treat plausibility warnings about the recording (units, sign, velocity "
-        "change vs impact speed, clipping, mass, crush) as errors (exit status 2)",
+        "change vs impact speed, clipping, mass, crush, a last line without line end) as "
+        "errors (exit status 2)",
     )
 
 
