@@ -88,6 +88,24 @@ def _keys(path):
         yield str(data["key"])
 
 
+@pytest.mark.parametrize("bit_generator", [np.random.PCG64, np.random.MT19937, np.random.Philox])
+def test_any_bit_generator_resumes(tmp_path, bit_generator):
+    def rng():
+        return np.random.Generator(bit_generator(11))
+
+    full_rng = rng()
+    full = run_ensemble(_gauss, np.zeros(3), full_rng, SETTINGS)
+    ck = Checkpoint(tmp_path / "run.npz", "k")
+    with pytest.raises(_Killed):
+        run_ensemble(_killed_after(1 + 2 * 50), np.zeros(3), rng(), SETTINGS, checkpoint=ck)
+    resumed_rng = rng()
+    resumed = run_ensemble(
+        _gauss, np.zeros(3), resumed_rng, SETTINGS, checkpoint=Checkpoint(ck.path, "k", True)
+    )
+    _same(full, resumed)
+    assert np.array_equal(resumed_rng.random(3), full_rng.random(3))
+
+
 def test_checkpoint_file_is_replaced_atomically(tmp_path):
     ck = Checkpoint(tmp_path / "run.npz", "k")
     run_ensemble(_gauss, np.zeros(3), np.random.default_rng(1), SETTINGS, checkpoint=ck)

@@ -49,6 +49,25 @@ def _jsonable(value: Any) -> Any:
     return repr(value)
 
 
+def _encode_state(value: Any) -> Any:
+    """A bit generator's state as JSON-able values (arrays tagged with their dtype)."""
+    if isinstance(value, dict):
+        return {k: _encode_state(v) for k, v in value.items()}
+    if isinstance(value, np.ndarray):
+        return {"__ndarray__": value.tolist(), "dtype": str(value.dtype)}
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _decode_state(value: Any) -> Any:
+    if isinstance(value, dict):
+        if "__ndarray__" in value:
+            return np.asarray(value["__ndarray__"], dtype=value["dtype"])
+        return {k: _decode_state(v) for k, v in value.items()}
+    return value
+
+
 def _array_hash(a: np.ndarray) -> str:
     return hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest()
 
@@ -136,7 +155,7 @@ def save_state(path: str | Path, key: str, state: SamplerState) -> Path:
         "emcee_pos": np.array(int(pos)),
         "emcee_has_gauss": np.array(int(has_gauss)),
         "emcee_cached_gaussian": np.array(float(cached)),
-        "generator_state": np.array(json.dumps(state.generator_state)),
+        "generator_state": np.array(json.dumps(_encode_state(state.generator_state))),
         "tau_old": np.asarray([] if state.tau_old is None else state.tau_old, dtype=float),
         "has_tau_old": np.array(state.tau_old is not None),
         "wall_checkpoint": np.array(int(state.wall_checkpoint)),
@@ -204,7 +223,7 @@ def load_state(path: str | Path, key: str) -> SamplerState:
                 log_prob=np.array(data["log_prob"]),
                 accepted=np.array(data["accepted"]),
                 emcee_state=emcee_state,
-                generator_state=json.loads(str(data["generator_state"])),
+                generator_state=_decode_state(json.loads(str(data["generator_state"]))),
                 tau_old=np.array(data["tau_old"]) if bool(data["has_tau_old"]) else None,
                 wall_checkpoint=int(data["wall_checkpoint"]),
                 wall_s=float(data["wall_s"]),
