@@ -306,6 +306,15 @@ def _header_float(header: _Header, name: str, where: str) -> float:
     return number
 
 
+def _check_line_end(text: str, where: str) -> None:
+    """Warn when the last line has no line end although the lines before it do (cut?)."""
+    body = text.rstrip(" \t\x00")
+    if not body or body.endswith(("\n", "\r")) or "\n" not in body:
+        return
+    lines = body.splitlines()
+    val.warn_truncated(where, len(lines), lines[-1], lines[-2], stacklevel=4)
+
+
 def _split_channel_file(text: str, where: str) -> tuple[list[str], list[str]]:
     """Split channel text into header lines and data lines (one value each)."""
     lines = text.splitlines()
@@ -371,7 +380,9 @@ class _Loaded:
 def _load_channel(entry: _Entry, source: Archive) -> _Loaded:
     assert entry.file is not None
     where = f"{source.where}/{entry.file}"
-    head_lines, data = _split_channel_file(decode_text(source.read(entry.file)), where)
+    text = decode_text(source.read(entry.file))
+    _check_line_end(text, where)
+    head_lines, data = _split_channel_file(text, where)
     header = _parse_header(head_lines, where)
     code = (header.get("Channel code") or entry.code).upper()
     unit_text = _required(header, "Unit", where, UnknownUnitsError)

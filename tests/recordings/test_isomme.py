@@ -320,3 +320,14 @@ def test_round_trip_ev5(v10146_path: Path, tmp_path: Path) -> None:
     # the ISO codes the writer built select the same channels by wildcard
     x_on_floor = read_isomme(tmp_path / "iso", ["10FL??????0?ACXP"])
     assert x_on_floor.channel_ids == ("093", "094", "099", "100")
+
+
+def test_channel_file_without_final_line_end_warns(tmp_path: Path) -> None:
+    """The CSV and EV5 rule: a last line without line end may be a value cut short."""
+    from bayescrash.errors import PlausibilityWarning
+
+    cut = channel_text("10SILLLEMI00ACXD")
+    files = make_files(**{"Channel/T0042.001": cut.rstrip("\n")[:-1]})
+    root = write_folder(tmp_path / "T0042", files)
+    with pytest.warns(PlausibilityWarning, match=r"T0042\.001: line \d+, the last, has no line"):
+        read_isomme(root, ["10SILLLEMI00ACXD"])
