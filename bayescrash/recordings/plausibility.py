@@ -186,7 +186,7 @@ def findings(
     leaves out the checks of mass, speed and crush.
     """
     meta = recording.metadata
-    where = str(meta.source or meta.title)
+    where = str(meta.source or meta.title or "recording")
     out = check_metadata(meta, where) if metadata else []
     ids = list(recording.channels) if channels is None else list(channels)
     for cid in ids:
