@@ -328,6 +328,9 @@ def test_killed_study_resumes_to_the_uninterrupted_result(tmp_path, csv_path, ca
     assert proc.returncode == -signal.SIGKILL and not killed.exists()
     with np.load(tmp_path / "killed.checkpoint" / "00-weak_damping.npz") as data:
         assert str(data["stopped_by"]) != ""  # the first design had finished
+    with np.load(second) as data:
+        steps_at_kill = data["chain"].shape[0]
+        assert str(data["stopped_by"]) == "" and steps_at_kill < 300
     assert main([*argv, str(killed), "--resume"]) == 0
     assert "resuming from the checkpoint" in capsys.readouterr().err
     assert not (tmp_path / "killed.checkpoint").exists()
@@ -337,6 +340,7 @@ def test_killed_study_resumes_to_the_uninterrupted_result(tmp_path, csv_path, ca
     sa, sb = (json.loads((d / "summary.json").read_text()) for d in (whole, killed))
     for name in ("weak_damping", "strong_damping"):
         assert sa[name]["posterior"] == sb[name]["posterior"], name
+    print(f"study killed at step {steps_at_kill} of design 2; resumed equals uninterrupted")
 
 
 def _posterior_file(path):
