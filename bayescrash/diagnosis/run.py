@@ -271,12 +271,17 @@ def _diagnose(
     )
 
 
+#: Latest end of the default diagnosis window (s): a frontal pulse and its rebound
+#: are over by then, and the discrepancy covariance grows with the window.
+DIAGNOSIS_WINDOW_END_S = 0.2
+
+
 def diagnosis_window(rec: Recording, channels: Sequence[str] | None) -> tuple[float, float]:
-    """Default fit window: [-20 ms (or the record start), record end - 10 ms]."""
+    """Default fit window: [-20 ms (or the record start), min(200 ms, record end - 10 ms)]."""
     keys = [parse_channel_spec(c)[0] for c in channels] if channels else [rec.default_channel_id()]
     chans = [rec.channel(k) for k in keys]
     start = max(-0.02, max(c.t0_s for c in chans) + 0.002)
-    end = min(c.end_s for c in chans) - 0.01
+    end = min(DIAGNOSIS_WINDOW_END_S, min(c.end_s for c in chans) - 0.01)
     return (start, end)
 
 

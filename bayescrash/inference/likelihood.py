@@ -238,17 +238,51 @@ class CrashLikelihood:
             )
         filters = [obs.prefilter, self.config.cfc]
         velocity = self._velocity(obs, filters) if self.config.uses_velocity else None
-        sensor_sd = precontact_sensor_sd(obs, self.config.cfc)
+        autocov = precontact_autocovariance(obs)
+        measured = autocov is not None
+        if not measured:
+            autocov = np.array([DEFAULT_RAW_SENSOR_SD**2])
+        noise_op = self._data_operator(obs, idx, velocity)
+        sensor_cov = sensor_covariance(noise_op, autocov)
+        sensor_sd = float(np.sqrt(np.mean(np.diag(sensor_cov)[: idx.size])))
         layout = ChannelLayout(
             obs.channel_id,
             scale,
             times,
             np.empty(0) if velocity is None else velocity.times,
             obs.window[0],
-            sensor_sd,
+            sensor_sd if measured else None,
+            sensor_cov,
         )
         noise = self.config.noise_model.bind(layout)
         return ChannelData(obs, times, data, op, scale, noise, velocity, sensor_sd)
+
+    def _data_operator(
+        self, obs: Observation, idx: np.ndarray, velocity: VelocityData | None
+    ) -> np.ndarray:
+        """Raw samples of the channel to its compared samples (acceleration, velocity).
+
+        Shape (n_samples, m): the data pipeline (filter, keep; filter, integrate,
+        keep) as a matrix, for the sensor-noise covariance.
+        """
+        g = obs.grid
+        acc = filter_operator(g.n_samples, g.dt_s, [self.config.cfc], idx)
+        if velocity is None:
+            return acc
+        i_start, pick = self._velocity_indices(obs)
+        full = filter_operator(
+            g.n_samples, g.dt_s, [self.config.cfc], np.arange(i_start, i_start + pick[-1] + 1)
+        )
+        return np.concatenate([acc, _cumtrapz(full, g.dt_s, axis=1)[:, pick]], axis=1)
+
+    def _velocity_indices(self, obs: Observation) -> tuple[int, np.ndarray]:
+        """Start of the velocity integration and the kept offsets from it."""
+        g = obs.grid
+        i_start = max(0, int(np.rint((self.sim_grid.t0_s - g.t0_s) / g.dt_s)))
+        i0 = int(np.ceil((obs.window[0] - g.t0_s) / g.dt_s - 1e-9))
+        i1 = int(np.floor((obs.window[1] - g.t0_s) / g.dt_s + 1e-9))
+        stride = max(1, round(self.config.velocity_step_s / g.dt_s))
+        return i_start, np.arange(i0 + stride, i1 + 1, stride) - i_start
 
     def _velocity(self, obs: Observation, filters) -> VelocityData:
         """Velocity change from full-rate filtered samples, every ``velocity_step_s``.
@@ -258,16 +292,12 @@ class CrashLikelihood:
         the contact onset to earlier times is counted on both sides.
         """
         g = obs.grid
-        i_start = max(0, int(np.rint((self.sim_grid.t0_s - g.t0_s) / g.dt_s)))
-        i0 = int(np.ceil((obs.window[0] - g.t0_s) / g.dt_s - 1e-9))
-        i1 = int(np.floor((obs.window[1] - g.t0_s) / g.dt_s + 1e-9))
-        stride = max(1, round(self.config.velocity_step_s / g.dt_s))
-        pick = np.arange(i0 + stride, i1 + 1, stride) - i_start  # offsets from i_start
-        filtered = cfc_filter(obs.values, g.dt_s, self.config.cfc)[i_start : i1 + 1]
+        i_start, pick = self._velocity_indices(obs)
+        filtered = cfc_filter(obs.values, g.dt_s, self.config.cfc)[i_start:]
         data = _cumtrapz(filtered, g.dt_s)[pick]
         col0 = int(np.rint((g.t0_s + g.dt_s * i_start - self.sim_grid.t0_s) / self.dt))
         full = filter_operator(
-            self.sim_grid.n_samples, self.dt, filters, col0 + np.arange(i1 - i_start + 1)
+            self.sim_grid.n_samples, self.dt, filters, col0 + np.arange(pick[-1] + 1)
         )
         op = _cumtrapz(full, self.dt, axis=1)[:, pick]
         times = g.t0_s + g.dt_s * (i_start + pick)
@@ -505,44 +535,64 @@ def _cumtrapz(x: np.ndarray, dt: float, axis: int = -1) -> np.ndarray:
 
 #: Fewest pre-contact samples for a sensor-noise estimate.
 MIN_PRECONTACT_SAMPLES = 100
+#: Raw sensor-noise sd (m/s^2, white) assumed when a channel has too few pre-contact
+#: samples: 0.15 g, typical of crash accelerometers at 10 kHz.
+DEFAULT_RAW_SENSOR_SD = 1.5
+#: Longest lag of the pre-contact autocovariance (s).
+MAX_NOISE_LAG_S = 0.010
 
 
-def filtered_noise_sd(samples: np.ndarray, dt: float, cfc: str | float | None) -> float:
-    """Sd of the noise in ``samples`` after the ``cfc`` filter, from their autocovariance.
+def precontact_autocovariance(obs: Observation) -> np.ndarray | None:
+    """Autocovariance of the raw samples before the window start, lags 0..L, or None.
 
-    ``var = sum_k R(k) h2(k)``: the samples' autocovariance ``R`` up to a lag of a
-    fifth of their length (at most 10 ms), weighted by the filter's own
-    autocorrelation ``h2``. Correlated noise (or a recording's prefilter) is counted;
-    for white noise this is the filter's white-noise gain. Filtering 50 ms of data
-    and taking the sd would rest on a handful of independent values.
-    """
-    x = np.asarray(samples, dtype=float)
-    x = x - x.mean()
-    if parse_cfc(cfc) is None:
-        return float(np.std(x))
-    impulse = np.zeros(8192)
-    impulse[4096] = 1.0
-    h = cfc_filter(impulse, dt, cfc)
-    n_lag = int(min(x.size // 5, round(0.010 / dt)))
-    full = np.correlate(h, h, mode="full")
-    h2 = full[h.size - 1 : h.size + n_lag]
-    r = np.array([np.dot(x[: x.size - k], x[k:]) / x.size for k in range(n_lag + 1)])
-    var = r[0] * h2[0] + 2.0 * np.dot(r[1:], h2[1:])
-    return float(np.sqrt(max(var, 0.1 * r[0] * h2[0])))
-
-
-def precontact_sensor_sd(obs: Observation, cfc: str | float | None) -> float | None:
-    """Sensor-noise sd of the filtered channel (m/s^2) from its pre-contact samples, or None.
-
-    :func:`filtered_noise_sd` of the samples before the window start. None when
-    fewer than :data:`MIN_PRECONTACT_SAMPLES` samples precede the window.
+    ``L`` is a fifth of the pre-contact samples, at most 10 ms. None when fewer
+    than :data:`MIN_PRECONTACT_SAMPLES` samples precede the window.
     """
     g = obs.grid
     n_pre = int(np.floor((obs.window[0] - g.t0_s) / g.dt_s + 1e-9))
     if n_pre < MIN_PRECONTACT_SAMPLES:
         return None
-    sd = filtered_noise_sd(obs.values[:n_pre], g.dt_s, cfc)
-    return sd if sd > 0 else None
+    x = obs.values[:n_pre] - np.mean(obs.values[:n_pre])
+    n_lag = int(min(n_pre // 5, round(MAX_NOISE_LAG_S / g.dt_s)))
+    r = np.array([np.dot(x[: x.size - k], x[k:]) / x.size for k in range(n_lag + 1)])
+    return r if r[0] > 0 else None
+
+
+def sensor_covariance(operator: np.ndarray, autocov: np.ndarray) -> np.ndarray:
+    """Covariance ``A^T R A`` of the sensor noise after a linear operator.
+
+    Parameters
+    ----------
+    operator : ndarray, shape (n, m)
+        Maps the raw samples (n,) to the compared samples (m,): ``y = x @ A``.
+    autocov : ndarray, shape (L + 1,)
+        Autocovariance of the raw noise at lags 0..L (zero beyond).
+
+    Returns
+    -------
+    ndarray, shape (m, m)
+    """
+    from scipy.signal import fftconvolve
+
+    kernel = np.concatenate([autocov[:0:-1], autocov])[:, None]
+    ra = fftconvolve(operator, kernel, mode="same", axes=0)
+    return operator.T @ ra
+
+
+def precontact_sensor_sd(obs: Observation, cfc: str | float | None) -> float | None:
+    """Sensor-noise sd of the filtered channel (m/s^2) from its pre-contact samples, or None.
+
+    The raw samples' autocovariance (:func:`precontact_autocovariance`) carried
+    through the filter, so correlated noise counts; filtering 50 ms of data and
+    taking the sd would rest on a handful of independent values.
+    """
+    r = precontact_autocovariance(obs)
+    if r is None:
+        return None
+    impulse = np.zeros(8192)
+    impulse[4096] = 1.0
+    response = impulse if parse_cfc(cfc) is None else cfc_filter(impulse, obs.grid.dt_s, cfc)
+    return float(np.sqrt(sensor_covariance(response[:, None], r)[0, 0]))
 
 
 class LogPosterior:

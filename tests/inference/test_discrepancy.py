@@ -35,7 +35,8 @@ from bayescrash.signal.grid import TimeGrid
 TA = np.arange(0.0, 0.06, 0.004)
 TV = np.arange(0.005, 0.06, 0.005)
 SENSOR = 0.3
-LAYOUT = ChannelLayout("x", 100.0, TA, TV, 0.0, SENSOR)
+SENSOR_COV = np.diag(np.r_[np.full(TA.size, SENSOR**2), np.zeros(TV.size)])
+LAYOUT = ChannelLayout("x", 100.0, TA, TV, 0.0, SENSOR, SENSOR_COV)
 
 
 def matern52(tau, ell):
@@ -186,8 +187,41 @@ def test_precontact_estimate_recovers_the_filtered_noise_level(corr_time_s):
         assert precontact_sensor_sd(obs, None) == pytest.approx(np.std(values[:500]))
     # mean over 40 records within 12% (one record: about 20% scatter)
     assert np.mean(estimates) == pytest.approx(truth, rel=0.12)
-    # the white-noise gain alone would miss correlated noise by a factor of 4
-    assert np.mean(estimates) > 0.7 * truth
+
+
+def test_sensor_covariance_matches_monte_carlo_of_the_data_pipeline():
+    """Noise-only recordings through the data pipeline (filter, decimate; filter,
+    integrate), replicated 3000 times, against the likelihood's sensor covariance."""
+    rng = np.random.default_rng(5)
+    model = CrashModel(Vehicle(430.0, 1289.0, 15.86))
+    truth = np.array([1.9e6, 1.48e6, 9.0e4, 5.0e3])
+    rec = synthetic_recording(model, truth, rng, masses=("m2",), corr_time_s=0.0005)
+    lik = CrashLikelihood(model, observations_from_recording(rec), LikelihoodConfig(noise="gp"))
+    ch = lik.channels[0]
+    g = ch.obs.grid
+    cov = ch.noise.base_covariance(ch.residual_size)
+    cov[np.arange(ch.data.size, ch.residual_size), np.arange(ch.data.size, ch.residual_size)] -= (
+        VELOCITY_FLOOR_MPS**2
+    )
+    rho = rho_from_corr_time(0.0005, g.dt_s)
+    raw_sd = np.std(ch.obs.values[:500])  # what the pre-contact estimate sees
+    acc_idx = np.rint((ch.times - g.t0_s) / g.dt_s).astype(int)
+    vel_idx = np.rint((ch.velocity.times - g.t0_s) / g.dt_s).astype(int)
+    i_start = int(np.rint((lik.sim_grid.t0_s - g.t0_s) / g.dt_s))
+    reps = []
+    for _ in range(3000):
+        x = cfc_filter(ar1_noise(rng, g.n_samples, raw_sd, rho), g.dt_s, 60)
+        v = np.concatenate([[0.0], np.cumsum(0.5 * g.dt_s * (x[i_start + 1 :] + x[i_start:-1]))])
+        reps.append(np.r_[x[acc_idx], v[vel_idx - i_start]])
+    mc = np.cov(np.array(reps).T)
+    sd_ratio = np.sqrt(np.diag(cov) / np.diag(mc))
+    # the pre-contact autocovariance of one record: within 30% sample by sample, and
+    # within 20% on average (the Monte Carlo's own error is about 2.6%)
+    assert np.all(np.abs(sd_ratio - 1) < 0.30)
+    assert abs(np.mean(sd_ratio) - 1) < 0.20
+    # velocity noise grows like a random walk: the last sample's sd exceeds the first's
+    m_a = ch.data.size
+    assert mc[-1, -1] > 3 * mc[m_a, m_a] and cov[-1, -1] > 3 * cov[m_a, m_a]
 
 
 def test_precontact_estimate_needs_enough_samples():
@@ -221,11 +255,10 @@ def test_velocity_operator_integrates_the_model_acceleration(gp_likelihood):
 def test_velocity_terms_enter_the_likelihood(gp_likelihood):
     _, truth, lik = gp_likelihood
     assert lik.term_names[-2:] == ("vel_m1", "vel_m2")
-    theta = np.concatenate([truth, [0.2, 0.01, 0.2, 0.01]])
+    theta = np.concatenate([truth, [0.02, 0.01, 0.02, 0.01]])  # small discrepancy
     terms = lik.pointwise(theta[None, :])
     assert terms["vel_m1"].shape == (1, lik.channels[0].velocity.data.size)
-    # a wrong stiffness moves the velocity history and lowers its terms' sum
+    # a wrong stiffness moves the whole history: the joint density drops
     wrong = theta.copy()
     wrong[0] *= 0.5
-    worse = lik.pointwise(wrong[None, :])
-    assert worse["vel_m1"].sum() < terms["vel_m1"].sum() - 10
+    assert lik.loglike(wrong[None, :])[0] < lik.loglike(theta[None, :])[0] - 100

@@ -31,7 +31,7 @@ def _kern(ti, ai, tj, aj, ell):
 
 
 @numba.njit(cache=True)
-def gp_terms(resid, times, is_acc, t_ref, sigma, amp, ell, vel_floor, jitter):
+def gp_terms(resid, times, is_acc, t_ref, base, amp, ell, jitter):
     """Sequential conditional log densities of the ``gp`` model.
 
     Parameters
@@ -42,10 +42,10 @@ def gp_terms(resid, times, is_acc, t_ref, sigma, amp, ell, vel_floor, jitter):
         True for acceleration samples, False for velocity samples.
     t_ref : float
         Time at which the velocity discrepancy is zero.
-    sigma, amp, ell : ndarray, shape (n_sets,)
-        Sensor sd (m/s^2), discrepancy amplitude (m/s) and time scale (s).
-    vel_floor : float
-        Independent sd of each velocity sample (m/s).
+    base : ndarray, shape (m, m)
+        Covariance without the discrepancy (sensor noise and floors).
+    amp, ell : ndarray, shape (n_sets,)
+        Discrepancy amplitude (m/s) and time scale (s).
     jitter : float
         Relative diagonal jitter.
 
@@ -67,9 +67,8 @@ def gp_terms(resid, times, is_acc, t_ref, sigma, amp, ell, vel_floor, jitter):
         for i in range(m):
             for j in range(i + 1):
                 k = _kern(times[i], is_acc[i], times[j], is_acc[j], el) - g[i] * g[j]
-                cov[i, j] = a2 * k
-            floor = sigma[s] * sigma[s] if is_acc[i] else vel_floor * vel_floor
-            cov[i, i] += floor + jitter * (1.0 + cov[i, i])
+                cov[i, j] = a2 * k + base[i, j]
+            cov[i, i] += jitter * (1.0 + cov[i, i])
         ok = True
         # in-place Cholesky (lower triangle)
         for j in range(m):

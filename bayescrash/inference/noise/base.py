@@ -38,6 +38,10 @@ class ChannelLayout:
     sensor_sd : float or None
         Sensor-noise sd of the filtered acceleration estimated from the pre-contact
         samples (m/s^2); None when the recording has too few of them.
+    sensor_cov : ndarray or None, shape (m_a + m_v, m_a + m_v)
+        Covariance of the sensor noise in the compared samples (acceleration then
+        velocity): the raw noise's autocovariance carried through the filter and
+        the integration.
     """
 
     channel_id: str
@@ -46,6 +50,7 @@ class ChannelLayout:
     vel_times: np.ndarray = field(default_factory=lambda: np.empty(0))
     t_ref: float = 0.0
     sensor_sd: float | None = None
+    sensor_cov: np.ndarray | None = None
 
 
 class NoiseModel(ABC):

@@ -34,8 +34,9 @@ DISC_TIME_BOUNDS_S = (0.002, 0.08)
 #: Sensor-noise sd of the filtered acceleration (m/s^2) when the recording has too few
 #: pre-contact samples: about 0.1 g of raw noise at 10 kHz after CFC60.
 DEFAULT_SENSOR_SD = 0.2
-#: Independent sd of each velocity sample (m/s): integrated sensor noise and offset.
-VELOCITY_FLOOR_MPS = 0.02
+#: Independent sd added to each velocity sample (m/s): sensor offset and the like (the
+#: integrated sensor noise itself is in the layout's sensor covariance).
+VELOCITY_FLOOR_MPS = 0.01
 #: Length of one leave-one-block-out unit (s).
 LOO_BLOCK_S = 0.010
 _JITTER = 1e-9
@@ -109,9 +110,10 @@ class GPDiscrepancy(NoiseModel):
 
     @property
     def sensor_sd(self) -> float:
-        """Sensor-noise sd of the filtered acceleration (m/s^2): measured or the default."""
+        """Sensor-noise sd of the filtered acceleration (m/s^2)."""
         lay = self._layout()
-        return lay.sensor_sd if lay.sensor_sd is not None else DEFAULT_SENSOR_SD
+        m_a = lay.acc_times.size
+        return float(np.sqrt(np.mean(np.diag(self.base_covariance(m_a)))))
 
     def parameter_specs(self, channel_id, scale, sigma_fraction):
         """Discrepancy amplitude (half-normal) and time scale (log-normal)."""
@@ -146,6 +148,22 @@ class GPDiscrepancy(NoiseModel):
             f"({lay.acc_times.size} acceleration + {lay.vel_times.size} velocity samples)"
         )
 
+    def base_covariance(self, m: int) -> np.ndarray:
+        """Covariance without the discrepancy, shape (m, m): sensor noise plus floors.
+
+        The layout's sensor covariance when it has one (else independent noise of
+        :data:`DEFAULT_SENSOR_SD`), plus :data:`VELOCITY_FLOOR_MPS` on velocity samples.
+        """
+        ta, tv = self._sizes(m)
+        lay = self._layout()
+        if lay.sensor_cov is not None:
+            base = np.array(lay.sensor_cov[:m, :m], dtype=float)
+        else:
+            base = np.diag(np.r_[np.full(ta.size, DEFAULT_SENSOR_SD**2), np.zeros(tv.size)])
+        idx = np.arange(ta.size, m)
+        base[idx, idx] += VELOCITY_FLOOR_MPS**2
+        return base
+
     def covariance(self, m: int, params: Mapping[str, np.ndarray]) -> np.ndarray:
         """Covariance of a residual vector of length ``m``, shape (n_sets, m, m)."""
         ta, tv = self._sizes(m)
@@ -154,10 +172,9 @@ class GPDiscrepancy(NoiseModel):
         n = max(amp.size, ell.size)
         amp, ell = (np.broadcast_to(x, (n,)) for x in (amp, ell))
         cov = amp[:, None, None] ** 2 * matern52_blocks(ta, tv, self._layout().t_ref, ell)
-        diag = np.concatenate([np.ones(ta.size), np.zeros(tv.size)])
-        floor = diag * self.sensor_sd**2 + (1 - diag) * VELOCITY_FLOOR_MPS**2
+        cov += self.base_covariance(m)[None]
         idx = np.arange(m)
-        cov[:, idx, idx] += floor[None, :] + _JITTER * (1.0 + cov[:, idx, idx])
+        cov[:, idx, idx] += _JITTER * (1.0 + cov[:, idx, idx])
         return cov
 
     def pointwise(self, resid, params):
@@ -171,17 +188,14 @@ class GPDiscrepancy(NoiseModel):
         )
         times = np.concatenate([ta, tv])
         is_acc = np.arange(times.size) < ta.size
-        return gp_terms(
-            resid,
-            times,
-            is_acc,
-            self._layout().t_ref,
-            np.full(n, self.sensor_sd),
-            amp,
-            ell,
-            VELOCITY_FLOOR_MPS,
-            _JITTER,
-        )
+        base = self._base_cache(resid.shape[1])
+        return gp_terms(resid, times, is_acc, self._layout().t_ref, base, amp, ell, _JITTER)
+
+    def _base_cache(self, m: int) -> np.ndarray:
+        cache = self.__dict__.setdefault("_base", {})
+        if m not in cache:
+            cache[m] = np.ascontiguousarray(self.base_covariance(m))
+        return cache[m]
 
     def loo_units(self, resid, params):
         """Leave-one-block-out log densities ``log p(r_B | r_-B)`` of 10 ms blocks."""
