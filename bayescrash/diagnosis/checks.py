@@ -46,7 +46,7 @@ def whitened_residuals(
 ) -> np.ndarray:
     """Whitened residuals (data minus posterior-mean model) of one channel, shape (m,).
 
-    ``noise_from`` supplies the AR(1) noise model (default: ``fit`` itself). A
+    ``noise_from`` supplies the noise model (default: ``fit`` itself). A
     model's own noise estimate absorbs part of its misfit, so residuals of the
     paper's model are best whitened with the noise of the model that explains the
     recording (the diagnosed one), when there is one.

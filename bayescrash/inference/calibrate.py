@@ -158,6 +158,12 @@ def _summary(result_parts: dict) -> dict:
                 "location": ch.obs.location,
                 "window_s": list(ch.obs.window),
                 "n_points": int(ch.data.size),
+                "n_velocity_points": 0 if ch.velocity is None else int(ch.velocity.data.size),
+                # sensor noise of the filtered channel, measured before contact (m/s^2)
+                "sensor_sd_precontact_mps2": ch.sensor_sd,
+                "noise": {
+                    base: stats[f"{base}_{ch.obs.channel_id}"] for base in ch.noise.parameters
+                },
             }
             for ch in lik.channels
         ],
@@ -165,8 +171,9 @@ def _summary(result_parts: dict) -> dict:
             "cfc": lik.config.cfc,
             "decimate_s": lik.step * lik.dt,
             "noise": lik.config.noise_model.name,
+            "evidence": lik.evidence(),
             "static_crush_observed_m": lik.crush_observed_m,
-            "static_crush_sd_m": lik.config.static_crush_sd_m,
+            "static_crush_sd_m": lik.crush_sd_m,
         },
         "fit": _fit_quality(idata, lik),
         # ISO/TS 18571 of the posterior-mean model, full rate, filtered (docs/rating.md)

@@ -221,7 +221,7 @@ def to_inference_data(
     ``log_likelihood`` (pointwise, one variable per channel with a ``time_<name>``
     dimension; ``static_crush`` when used), ``sample_stats`` (``lp``,
     ``acceptance_rate``), ``observed_data`` (filtered, decimated data),
-    ``posterior_predictive`` (``<name>`` replicates with AR(1) noise and
+    ``posterior_predictive`` (``<name>`` replicates with the fitted noise and
     ``<name>_model`` noise-free model predictions; thinned to at most
     :data:`MAX_PREDICTIVE_DRAWS` draws).
     """

@@ -185,7 +185,7 @@ class CrashLikelihood:
     Notes
     -----
     Parameter vectors are ``model.parameter_names`` followed by
-    the noise model's parameters per channel (``sigma_<id>``, ``rho_<id>`` for AR(1)).
+    the noise model's parameters per channel (``disc_sd_<id>``, ``disc_time_<id>`` for gp).
     """
 
     def __init__(
@@ -466,6 +466,20 @@ class CrashLikelihood:
                 parts.append(self._crush_term(scalars, th.shape[0]))
             rows.append(np.concatenate(parts, axis=1))
         return np.concatenate(rows)
+
+    def evidence(self) -> list[str]:
+        """What the likelihood uses, one line each (for summaries and reports)."""
+        lines = []
+        for ch in self.channels:
+            lines.append(f"acceleration {ch.obs.channel_id} ({ch.data.size} samples)")
+            if ch.velocity is not None:
+                lines.append(f"velocity {ch.obs.channel_id} ({ch.velocity.data.size} samples)")
+        if self.crush_observed_m is not None:
+            lines.append(
+                f"static crush {1000 * self.crush_observed_m:.0f} mm "
+                f"(sd {1000 * self.crush_sd_m:.0f} mm with the model-form allowance)"
+            )
+        return lines
 
     def unit_groups(self) -> np.ndarray:
         """Evidence group of each leave-one-out unit: the channel id or ``"static_crush"``."""

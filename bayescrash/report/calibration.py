@@ -35,7 +35,7 @@ def plot_predictive(result, name: str, ax=None):
     """Data vs posterior-predictive bands of one channel (m/s^2 over ms).
 
     Shows the raw and the filtered, decimated data, the posterior mean model, the
-    90 % band of the model and the 90 % band of replicates with AR(1) noise.
+    90 % band of the model and the 90 % band of replicates with the fitted noise model.
     """
     fig, ax = _axes(ax)
     ch = _channel(result, name)
@@ -234,6 +234,25 @@ def build_document(result, figures: dict[str, Path], quick: bool = False) -> Doc
         [[n, v["mean"], v["sd"], v["q05"], v["q95"]] for n, v in s["noise_parameters"].items()],
         f"Residual model: {s['likelihood']['noise']}",
     )
+    doc.table(
+        ["channel", "sensor noise before contact (m/s^2, filtered)", "residual model"],
+        [
+            [
+                c["id"],
+                "none recorded"
+                if c["sensor_sd_precontact_mps2"] is None
+                else c["sensor_sd_precontact_mps2"],
+                ", ".join(
+                    f"{k} {v['mean']:.3g} [{v['q05']:.3g}, {v['q95']:.3g}]"
+                    for k, v in c["noise"].items()
+                ),
+            ]
+            for c in s["channels"]
+        ],
+        "Sensor noise measured before contact beside the fitted residual model "
+        "(disc_sd: discrepancy amplitude, m/s; disc_time: its time scale, s)",
+    )
+    doc.add("p", "Evidence in the likelihood: " + "; ".join(s["likelihood"]["evidence"]) + ".")
     doc.add("h2", "Convergence")
     doc.table(
         ["converged", "R-hat max", "bulk ESS min", "stopped by", "wall (s)"],

@@ -130,7 +130,7 @@ def plot_residuals(diagnosis, ax=None):
     ax.set(
         xlabel="time since contact (ms)",
         ylabel="whitened residual",
-        title="Residuals (AR(1)-whitened: N(0,1) where the model is right)",
+        title="Residuals (whitened by the noise model: N(0,1) where the model is right)",
     )
     ax.legend(fontsize=8)
     return fig
@@ -253,6 +253,32 @@ def write_report(diagnosis, summary: dict, out_dir: Path) -> dict[str, Path]:
         "Candidates (screened by the posterior mode; the best scored by PSIS-LOO)",
     )
     doc.add("figure", (paths["candidates"], "ELPD gain of each scored candidate."))
+    groups = sorted({g for step in summary["greedy_steps"] for g in step["delta_elpd_by_evidence"]})
+    doc.table(
+        ["step", "candidate", "against", "accepted", *groups],
+        [
+            [
+                step["step"],
+                step["candidate"],
+                step["against"],
+                step["accepted"],
+                *(step["delta_elpd_by_evidence"].get(g, "") for g in groups),
+            ]
+            for step in summary["greedy_steps"]
+        ],
+        "Which evidence decided: ELPD gain by channel and by the static crush",
+    )
+    ppc = summary["checks"].get("predictive_checks", {})
+    doc.table(
+        ["model", "quantity", "recorded", "replicates q05", "median", "q95", "p-value"],
+        [
+            [label, q, v["observed"], v["replicate_q05"], v["replicate_median"],
+             v["replicate_q95"], v["p_value"]]
+            for label, rows in ppc.items()
+            for q, v in rows.items()
+        ],
+        "Posterior-predictive checks of derived quantities (two-sided p-values)",
+    )  # fmt: skip
     doc.add("figure", (paths["residuals"], "Whitened residuals before and after."))
     if summary["extended"]["parameters"]:
         doc.table(

@@ -21,7 +21,7 @@ def csv_path(tmp_path_factory, make_pulse):
 def test_parser_reads_the_documented_options():
     args = build_parser().parse_args(["rec.csv", "--channel", "95:m1", "--prior", "weak_damping"])
     assert args.recording == "rec.csv" and args.channel == ["95:m1"]
-    assert args.prior == "weak_damping" and args.noise == "ar1"
+    assert args.prior == "weak_damping" and args.noise == "gp"
 
 
 def test_help_teaches(capsys):
@@ -122,8 +122,14 @@ def test_cli_on_real_v10146(v10146_path, tmp_path, capsys):
     # the header's 57.09 km/h and test weight, the default 25% front mass
     assert s["model"]["v0_mps"] == pytest.approx(57.09 / 3.6, rel=1e-9)
     assert s["model"]["m1_kg"] == pytest.approx(0.25 * (s["model"]["m1_kg"] + s["model"]["m2_kg"]))
-    assert s["design"] == "default" and s["likelihood"]["noise"] == "ar1"
-    assert set(s["noise_parameters"]) == {"sigma_095", "rho_095", "sigma_093", "rho_093"}
+    assert s["design"] == "default" and s["likelihood"]["noise"] == "gp"
+    names = {f"{b}_{c}" for b in ("disc_sd", "disc_time") for c in ("095", "093")}
+    assert set(s["noise_parameters"]) == names
+    # sensor noise measured on the 50 ms before contact: 0.1-1 m/s^2 after CFC60
+    for c in s["channels"]:
+        assert 0.1 < c["sensor_sd_precontact_mps2"] < 1.0
+        assert c["n_velocity_points"] == 15
+    assert any("static crush 456 mm" in e for e in s["likelihood"]["evidence"])
     for name, stats in {**s["parameters"], **s["noise_parameters"]}.items():
         assert 0 < stats["q05"] <= stats["mean"] <= stats["q95"], name
     # a real mid-size car: front stiffness 0.1-10 MN/m, in line with the least squares

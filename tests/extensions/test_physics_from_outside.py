@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from bayescrash import CrashModel, Vehicle, diagnose
+from bayescrash.inference.likelihood import LikelihoodConfig
 from bayescrash.inference.synthetic import synthetic_recording
 from bayescrash.model.physics import (
     BUILTIN_EXTENSIONS,
@@ -54,7 +55,9 @@ def test_diagnose_tries_and_names_the_new_mechanism(preload):
         model, np.r_[BASE, 6e5], np.random.default_rng(5), masses=("m2",),
         noise_fraction=0.03, n_samples=1500,
     )  # fmt: skip
-    # default candidates: every registered mechanism (first greedy step only, to stay quick)
-    d = diagnose(rec, seed=1, greedy=False, refine=False).to_json()
+    # default candidates: every registered mechanism (first greedy step only, to stay
+    # quick), scored with the generator's own noise model (AR(1))
+    ar1 = LikelihoodConfig(noise="ar1")
+    d = diagnose(rec, seed=1, greedy=False, refine=False, config=ar1).to_json()
     assert preload in {c["mechanism"] for c in d["candidates"]}
     assert d["verdict"] == preload

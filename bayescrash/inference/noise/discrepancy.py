@@ -26,11 +26,13 @@ from bayescrash.model.priors import LogNormal, TruncatedNormal
 
 #: Prior scale of the velocity discrepancy amplitude (m/s): half-normal.
 DISC_SD_PRIOR_MPS = 0.5
-#: Prior median (s) and log-sd of the discrepancy time scale.
-DISC_TIME_MEDIAN_S = 0.010
-DISC_TIME_LOG_SD = 0.6
-#: Bounds of the discrepancy time scale (s).
-DISC_TIME_BOUNDS_S = (0.002, 0.08)
+#: Prior median (s) and log-sd of the discrepancy time scale, and its bounds (s). The
+#: discrepancy stands for what the lumped model cannot represent, faster than its own
+#: dynamics (ringing, local modes: periods of 5-20 ms, against the 2-DOF model's 50-100
+#: ms); a slower discrepancy would explain the pulse the physics must carry.
+DISC_TIME_MEDIAN_S = 0.008
+DISC_TIME_LOG_SD = 0.4
+DISC_TIME_BOUNDS_S = (0.002, 0.020)
 #: Sensor-noise sd of the filtered acceleration (m/s^2) when the recording has too few
 #: pre-contact samples: about 0.1 g of raw noise at 10 kHz after CFC60.
 DEFAULT_SENSOR_SD = 0.2
