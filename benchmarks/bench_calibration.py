@@ -1,9 +1,9 @@
 """Default calibration of one recording vs a naive reference, in the same run.
 
-Ours: ``calibrate(recording)`` with every default (CFC60, 2 ms decimation, AR(1)
-noise, least-squares seed, emcee DE moves, automatic run length) to convergence
-(R-hat < 1.01, bulk ESS > 400 for every parameter). Reference: the paper's method
-coded plainly - emcee (stretch moves, one walker at a time) with
+Ours: ``calibrate(recording)`` with every default (CFC60, 4 ms decimation, ``gp``
+noise with velocity and static crush, least-squares seed, emcee DE moves, automatic
+run length) to convergence (R-hat < 1.01, bulk ESS > 400 for every parameter).
+Reference: the paper's method coded plainly - emcee (stretch moves, one walker at a time) with
 ``scipy.integrate.solve_ivp`` (RK45) per walker and an independent-Gaussian
 likelihood on every raw sample, run for a bounded wall time from the same seed
 point; its ESS comes from ``arviz.ess`` on the second half of its chains.

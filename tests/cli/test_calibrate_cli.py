@@ -143,4 +143,10 @@ def test_cli_on_real_v10146(v10146_path, tmp_path, capsys):
 
     idata = az.from_netcdf(out / "posterior.nc")
     assert {"posterior", "log_likelihood", "sample_stats", "observed_data"} <= set(idata.groups())
-    assert set(idata.log_likelihood.data_vars) == {"acc_095", "acc_093"}
+    assert set(idata.log_likelihood.data_vars) == {
+        "acc_095",
+        "acc_093",
+        "vel_095",
+        "vel_093",
+        "static_crush",
+    }
