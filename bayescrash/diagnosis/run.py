@@ -106,6 +106,7 @@ class Diagnosis:
             "candidates": _candidates(self.ranking),
             "greedy_steps": self.ranking.comparisons,
             "predicted": self.predicted,
+            "evidence": base.likelihood.evidence_kinds(),
             "checks": self.checks,
             "windows_residual_rms": self.window_rms,
             "decision_rule": {

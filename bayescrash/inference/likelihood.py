@@ -467,6 +467,15 @@ class CrashLikelihood:
             rows.append(np.concatenate(parts, axis=1))
         return np.concatenate(rows)
 
+    def evidence_kinds(self) -> list[str]:
+        """Kinds of evidence used: ``"acceleration"``, ``"velocity"``, ``"static_crush"``."""
+        kinds = ["acceleration"]
+        if any(ch.velocity is not None for ch in self.channels):
+            kinds.append("velocity")
+        if self.crush_observed_m is not None:
+            kinds.append("static_crush")
+        return kinds
+
     def evidence(self) -> list[str]:
         """What the likelihood uses, one line each (for summaries and reports)."""
         lines = []

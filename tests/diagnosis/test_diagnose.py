@@ -40,9 +40,12 @@ def test_json_schema(separation_diagnosis):
         "extended",
         "candidates",
         "predicted",
+        "evidence",
         "explanation",
     ):
         assert key in d
+    # a synthetic recording without a crush profile: acceleration and velocity (gp)
+    assert d["evidence"] == ["acceleration", "velocity"]
     assert set(d["baseline"]) >= {"rmse_mps2", "elpd_loo"}
     assert set(d["extended"]) >= {"rmse_mps2", "elpd_loo", "parameters"}
     assert set(d["predicted"]) >= {
