@@ -6,6 +6,7 @@ See docs/calibration.md#likelihood-honest-spreads.
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -31,6 +32,10 @@ STATIC_CRUSH_SD_M = 0.010
 #: Smallest model-form allowance of the static-crush term, as a fraction of the mean
 #: crush (used when the profile has one point or no spread).
 MIN_CRUSH_ALLOWANCE = 0.05
+
+
+#: Prepared channels by observation (weakly: they go with it), then settings and grid.
+_PREPARED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 @dataclass(frozen=True)
@@ -202,7 +207,7 @@ class CrashLikelihood:
         self.dt = self.observations[0].grid.dt_s
         self.step = decimation_step(self.dt, self.config.cfc, self.config.decimate_s)
         self.sim_grid = self._sim_grid()
-        self.channels = tuple(self._prepare(o) for o in self.observations)
+        self.channels = tuple(self._prepared(o) for o in self.observations)
         self.outputs = tuple(dict.fromkeys(o.output for o in self.observations))
         self.crush_sd_m = self.config.static_crush_sd_m
         self.crush_observed_m = self._crush_target(static_crush_mm)
@@ -219,6 +224,16 @@ class CrashLikelihood:
         n0 = int(np.floor((start - ref) / self.dt + 1e-9))
         n1 = int(np.ceil((end - ref) / self.dt - 1e-9))
         return TimeGrid(ref + n0 * self.dt, self.dt, n1 - n0 + 1)
+
+    def _prepared(self, obs: Observation) -> ChannelData:
+        """:meth:`_prepare`, shared by every likelihood of the same observation, settings
+        and grid (it does not depend on the model: a diagnosis builds one likelihood per
+        candidate from the same observations)."""
+        per_obs = _PREPARED.setdefault(obs, {})
+        key = (self.config, self.sim_grid)
+        if key not in per_obs:
+            per_obs[key] = self._prepare(obs)
+        return per_obs[key]
 
     def _prepare(self, obs: Observation) -> ChannelData:
         g = obs.grid
