@@ -9,7 +9,7 @@ The problem it samples is the one :func:`bayescrash.inference.assembly.assemble`
 >>> from bayescrash.resources import default_recording_path
 >>> problem = assemble(default_recording_path())
 >>> problem.space.names
-('k1', 'k2', 'c1', 'c2', 'sigma_engine', 'rho_engine')
+('k1', 'k2', 'c1', 'c2', 'disc_sd_engine', 'disc_time_engine')
 """
 
 from __future__ import annotations
