@@ -24,6 +24,29 @@ ROOT = Path(__file__).resolve().parents[1]
 SETTINGS = SamplerSettings(n_walkers=8, min_steps=40, chunk=20, max_steps=200, max_wall_s=600)
 
 
+def _kill_when_saved(module_argv: list[str], saved, cwd) -> int:
+    """Run ``python -m MODULE ARGS``, SIGKILL it once ``saved`` exists; its return code.
+
+    Fails (with the process' stderr) if it ends or 300 s pass before ``saved`` appears.
+    """
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "CI": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", *module_argv], env=env, cwd=cwd,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
+    deadline = time.monotonic() + 300
+    try:
+        while not saved.exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert saved.exists(), proc.stderr.read().decode() if proc.poll() is not None else ""
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        proc.stderr.close()
+    return proc.returncode
+
+
 def _gauss(u):
     return -0.5 * np.sum(np.asarray(u) ** 2 / np.array([1.0, 4.0, 0.25]), axis=1)
 
@@ -205,24 +228,10 @@ def test_killed_calibration_resumes_to_the_uninterrupted_chain(csv_path, tmp_pat
     assert "no checkpoint" in capsys.readouterr().err
     assert not (tmp_path / "whole.checkpoint").exists()  # deleted after the save
 
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "CI": "1"}
-    command = [sys.executable, "-m", "bayescrash.calibrate", *_argv(csv_path, killed)]
-    proc = subprocess.Popen(command, env=env, cwd=tmp_path, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE)  # fmt: skip
     saved = tmp_path / "killed.checkpoint" / "calibrate.npz"
-    deadline = time.monotonic() + 300
-    try:
-        while not saved.exists() and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.02)
-        assert saved.exists(), proc.stderr.read().decode() if proc.poll() is not None else ""
-        proc.send_signal(signal.SIGKILL)
-        proc.wait(30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        proc.stderr.close()
-    assert proc.returncode == -signal.SIGKILL
+    command = ["bayescrash.calibrate", *_argv(csv_path, killed)]
+    returncode = _kill_when_saved(command, saved, tmp_path)
+    assert returncode == -signal.SIGKILL
     assert not killed.exists()  # nothing half-written
     with np.load(saved) as data:
         steps_at_kill, stopped = data["chain"].shape[0], str(data["stopped_by"])
@@ -309,23 +318,9 @@ def test_killed_study_resumes_to_the_uninterrupted_result(tmp_path, csv_path, ca
     whole, killed = tmp_path / "whole", tmp_path / "killed"
     argv = ["--study", str(study), "--quick", "--seed", "2", "--out"]
     assert main([*argv, str(whole)]) == 0
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "CI": "1"}
-    proc = subprocess.Popen([sys.executable, "-m", "bayescrash.study", *argv, str(killed)],
-                            env=env, cwd=tmp_path, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)  # fmt: skip
     second = tmp_path / "killed.checkpoint" / "01-strong_damping.npz"
-    deadline = time.monotonic() + 300
-    try:
-        while not second.exists() and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.02)
-        assert second.exists()
-        proc.send_signal(signal.SIGKILL)
-        proc.wait(30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    assert proc.returncode == -signal.SIGKILL and not killed.exists()
+    returncode = _kill_when_saved(["bayescrash.study", *argv, str(killed)], second, tmp_path)
+    assert returncode == -signal.SIGKILL and not killed.exists()
     with np.load(tmp_path / "killed.checkpoint" / "00-weak_damping.npz") as data:
         assert str(data["stopped_by"]) != ""  # the first design had finished
     with np.load(second) as data:

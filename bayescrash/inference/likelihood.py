@@ -150,7 +150,9 @@ class ChannelData:
     velocity : VelocityData or None
         The velocity comparison samples, when used.
     sensor_sd : float or None
-        Pre-contact estimate of the filtered sensor-noise sd (m/s^2).
+        Sensor-noise sd of the filtered, decimated acceleration (m/s^2): the raw
+        pre-contact autocovariance carried through the data pipeline, averaged over
+        the window's samples; None when the recording has too few pre-contact samples.
     """
 
     obs: Observation
@@ -266,11 +268,12 @@ class CrashLikelihood:
             times,
             np.empty(0) if velocity is None else velocity.times,
             obs.window[0],
-            sensor_sd if measured else None,
             sensor_cov,
         )
         noise = self.config.noise_model.bind(layout)
-        return ChannelData(obs, times, data, op, scale, noise, velocity, sensor_sd)
+        return ChannelData(
+            obs, times, data, op, scale, noise, velocity, sensor_sd if measured else None
+        )
 
     def _data_operator(
         self, obs: Observation, idx: np.ndarray, velocity: VelocityData | None
@@ -285,10 +288,8 @@ class CrashLikelihood:
         if velocity is None:
             return acc
         i_start, pick = self._velocity_indices(obs)
-        full = filter_operator(
-            g.n_samples, g.dt_s, [self.config.cfc], np.arange(i_start, i_start + pick[-1] + 1)
-        )
-        return np.concatenate([acc, _cumtrapz(full, g.dt_s, axis=1)[:, pick]], axis=1)
+        vel = _integrated_operator(g.n_samples, g.dt_s, [self.config.cfc], i_start, pick)
+        return np.concatenate([acc, vel], axis=1)
 
     def _velocity_indices(self, obs: Observation) -> tuple[int, np.ndarray]:
         """Start of the velocity integration and the kept offsets from it."""
@@ -311,10 +312,7 @@ class CrashLikelihood:
         filtered = cfc_filter(obs.values, g.dt_s, self.config.cfc)[i_start:]
         data = _cumtrapz(filtered, g.dt_s)[pick]
         col0 = int(np.rint((g.t0_s + g.dt_s * i_start - self.sim_grid.t0_s) / self.dt))
-        full = filter_operator(
-            self.sim_grid.n_samples, self.dt, filters, col0 + np.arange(pick[-1] + 1)
-        )
-        op = _cumtrapz(full, self.dt, axis=1)[:, pick]
+        op = _integrated_operator(self.sim_grid.n_samples, self.dt, filters, col0, pick)
         times = g.t0_s + g.dt_s * (i_start + pick)
         return VelocityData(f"vel_{obs.channel_id}", times, data, np.ascontiguousarray(op))
 
@@ -580,6 +578,18 @@ DEFAULT_RAW_SENSOR_SD = 1.5
 MAX_NOISE_LAG_S = 0.010
 
 
+def _integrated_operator(
+    n: int, dt: float, filters: Sequence, start: int, pick: np.ndarray
+) -> np.ndarray:
+    """Filter, integrate from sample ``start`` (trapezoid) and keep offsets ``pick``.
+
+    Shape (n, pick.size): column j is the velocity change from ``start`` to
+    ``start + pick[j]`` as a linear map of the n raw samples.
+    """
+    full = filter_operator(n, dt, filters, start + np.arange(pick[-1] + 1))
+    return _cumtrapz(full, dt, axis=1)[:, pick]
+
+
 def precontact_autocovariance(obs: Observation) -> np.ndarray | None:
     """Autocovariance of the raw samples before the window start, lags 0..L, or None.
 
@@ -615,22 +625,6 @@ def sensor_covariance(operator: np.ndarray, autocov: np.ndarray) -> np.ndarray:
     kernel = np.concatenate([autocov[:0:-1], autocov])[:, None]
     ra = fftconvolve(operator, kernel, mode="same", axes=0)
     return operator.T @ ra
-
-
-def precontact_sensor_sd(obs: Observation, cfc: str | float | None) -> float | None:
-    """Sensor-noise sd of the filtered channel (m/s^2) from its pre-contact samples, or None.
-
-    The raw samples' autocovariance (:func:`precontact_autocovariance`) carried
-    through the filter, so correlated noise counts; filtering 50 ms of data and
-    taking the sd would rest on a handful of independent values.
-    """
-    r = precontact_autocovariance(obs)
-    if r is None:
-        return None
-    impulse = np.zeros(8192)
-    impulse[4096] = 1.0
-    response = impulse if parse_cfc(cfc) is None else cfc_filter(impulse, obs.grid.dt_s, cfc)
-    return float(np.sqrt(sensor_covariance(response[:, None], r)[0, 0]))
 
 
 class LogPosterior:

@@ -16,7 +16,7 @@ from bayescrash.errors import InvalidParameterError
 from bayescrash.inference.likelihood import (
     CrashLikelihood,
     LikelihoodConfig,
-    precontact_sensor_sd,
+    precontact_autocovariance,
 )
 from bayescrash.inference.noise import (
     ChannelLayout,
@@ -36,7 +36,7 @@ TA = np.arange(0.0, 0.06, 0.004)
 TV = np.arange(0.005, 0.06, 0.005)
 SENSOR = 0.3
 SENSOR_COV = np.diag(np.r_[np.full(TA.size, SENSOR**2), np.zeros(TV.size)])
-LAYOUT = ChannelLayout("x", 100.0, TA, TV, 0.0, SENSOR, SENSOR_COV)
+LAYOUT = ChannelLayout("x", 100.0, TA, TV, 0.0, SENSOR_COV)
 
 
 def matern52(tau, ell):
@@ -179,12 +179,13 @@ def test_precontact_estimate_recovers_the_filtered_noise_level(corr_time_s):
     rho = rho_from_corr_time(corr_time_s, 1e-4)
     truth = np.std(cfc_filter(ar1_noise(rng, 400_000, 2.0, rho), 1e-4, 60)[2000:-2000])
     grid = TimeGrid(-0.05, 1e-4, 2000)
+    model = CrashModel(Vehicle(430.0, 1289.0, 15.86))
     estimates = []
     for _ in range(40):
         values = ar1_noise(rng, grid.n_samples, 2.0, rho)
         obs = Observation("a", "m2", values, grid, (0.0, 0.15))
-        estimates.append(precontact_sensor_sd(obs, 60))
-        assert precontact_sensor_sd(obs, None) == pytest.approx(np.std(values[:500]))
+        estimates.append(CrashLikelihood(model, [obs], LikelihoodConfig()).channels[0].sensor_sd)
+        assert precontact_autocovariance(obs)[0] == pytest.approx(np.var(values[:500]))
     # mean over 40 records within 12% (one record: about 20% scatter)
     assert np.mean(estimates) == pytest.approx(truth, rel=0.12)
 
@@ -227,7 +228,10 @@ def test_sensor_covariance_matches_monte_carlo_of_the_data_pipeline():
 def test_precontact_estimate_needs_enough_samples():
     grid = TimeGrid(-0.005, 1e-4, 1550)
     values = np.random.default_rng(1).standard_normal(grid.n_samples)
-    assert precontact_sensor_sd(Observation("a", "m2", values, grid, (0.0, 0.15)), 60) is None
+    obs = Observation("a", "m2", values, grid, (0.0, 0.15))
+    assert precontact_autocovariance(obs) is None
+    model = CrashModel(Vehicle(430.0, 1289.0, 15.86))
+    assert CrashLikelihood(model, [obs], LikelihoodConfig()).channels[0].sensor_sd is None
 
 
 @pytest.fixture(scope="module")

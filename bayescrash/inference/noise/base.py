@@ -35,9 +35,6 @@ class ChannelLayout:
         Velocity comparison times (s); empty when velocity is not used.
     t_ref : float
         Start of the velocity integration (first contact, s).
-    sensor_sd : float or None
-        Sensor-noise sd of the filtered acceleration estimated from the pre-contact
-        samples (m/s^2); None when the recording has too few of them.
     sensor_cov : ndarray or None, shape (m_a + m_v, m_a + m_v)
         Covariance of the sensor noise in the compared samples (acceleration then
         velocity): the raw noise's autocovariance carried through the filter and
@@ -49,7 +46,6 @@ class ChannelLayout:
     acc_times: np.ndarray
     vel_times: np.ndarray = field(default_factory=lambda: np.empty(0))
     t_ref: float = 0.0
-    sensor_sd: float | None = None
     sensor_cov: np.ndarray | None = None
 
 

@@ -110,13 +110,6 @@ class GPDiscrepancy(NoiseModel):
             raise InvalidParameterError("the gp noise model must be bound to a channel layout")
         return self.layout
 
-    @property
-    def sensor_sd(self) -> float:
-        """Sensor-noise sd of the filtered acceleration (m/s^2)."""
-        lay = self._layout()
-        m_a = lay.acc_times.size
-        return float(np.sqrt(np.mean(np.diag(self.base_covariance(m_a)))))
-
     def parameter_specs(self, channel_id, scale, sigma_fraction):
         """Discrepancy amplitude (half-normal) and time scale (log-normal)."""
         self._layout()
@@ -244,33 +237,20 @@ class GPDiscrepancy(NoiseModel):
         chol = np.linalg.cholesky(self.covariance(n, params))[0]
         return chol @ rng.standard_normal(n)
 
-    def discrepancy_mean(self, resid, params) -> np.ndarray:
-        """Posterior mean of the discrepancy (without sensor noise) given residuals (m,)."""
-        resid = np.asarray(resid, dtype=float)
-        cov = self.covariance(resid.size, params)[0]
-        noise = replace_amp(params, 0.0)
-        floor = self.covariance(resid.size, noise)[0]
-        return (cov - floor) @ np.linalg.solve(cov, resid)
-
     def estimate(self, resid, scale):
         """Discrepancy amplitude from the residual RMS above the sensor noise."""
         lay = self._layout()
         resid = np.asarray(resid, dtype=float)
-        ra = resid[: lay.acc_times.size]
-        var_a = max(float(np.mean(ra * ra)) - self.sensor_sd**2, 1e-6)
+        m_a = lay.acc_times.size
+        ra = resid[:m_a]
+        sensor_var = float(np.mean(np.diag(self.base_covariance(m_a))))
+        var_a = max(float(np.mean(ra * ra)) - sensor_var, 1e-6)
         amp = np.sqrt(var_a * 3.0 * DISC_TIME_MEDIAN_S**2 / 5.0)
         return {"disc_sd": float(np.clip(amp, 2e-3, 4.0)), "disc_time": DISC_TIME_MEDIAN_S}
 
     def marginal_sd(self, m: int, params: Mapping[str, float]) -> np.ndarray:
         """Sd of each residual sample (sensor noise plus discrepancy), shape (m,)."""
         return np.sqrt(np.diagonal(self.covariance(m, params)[0]))
-
-
-def replace_amp(params: Mapping[str, np.ndarray], value: float) -> dict:
-    """``params`` with the discrepancy amplitude replaced (0 keeps sensor noise only)."""
-    out = dict(params)
-    out["disc_sd"] = np.zeros_like(np.asarray(params["disc_sd"], dtype=float)) + value
-    return out
 
 
 def _forward_solve(chol: np.ndarray, rhs: np.ndarray) -> np.ndarray:
@@ -283,4 +263,4 @@ def _forward_solve_matrix(chol: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     return np.linalg.solve(chol, rhs)
 
 
-__all__ = ["GPDiscrepancy", "matern52_blocks", "replace_amp"]
+__all__ = ["GPDiscrepancy", "matern52_blocks"]
