@@ -21,12 +21,15 @@ BASE = np.array([1.9e6, 1.5e6, 8.7e4, 4.0e3])
 
 @pytest.fixture(scope="module")
 def separation_diagnosis():
-    """A clear contact-separation case, two candidates only (keeps the test quick)."""
+    """A clear contact-separation case, two candidates only and no final re-sampling of
+    the chosen model's posterior (keeps the test quick; the verdict does not use it)."""
     model = CrashModel(Vehicle(400.0, 1200.0, 15.6), ["contact_separation"])
     rec = synthetic_recording(
         model, BASE, np.random.default_rng(5), masses=("m2",), noise_fraction=0.03, n_samples=2500
     )
-    return diagnose_recording(rec, seed=1, candidates=("contact_separation", "time_offset"))
+    return diagnose_recording(
+        rec, seed=1, candidates=("contact_separation", "time_offset"), refine=False
+    )
 
 
 def test_json_schema(separation_diagnosis):

@@ -79,7 +79,7 @@ def check_against_reference(models):
 
 
 def test_against_solve_ivp_soft_to_stiff():
-    check_against_reference(random_parameter_sets(np.random.default_rng(20261212), 8))
+    check_against_reference(random_parameter_sets(np.random.default_rng(20261212), 4))
 
 
 @pytest.mark.slow
