@@ -29,8 +29,9 @@ def add_channel_option(parser: argparse.ArgumentParser, verb: str = "use") -> No
         default=None,
         help=f"channel to {verb}, repeatable; ID by format ({channel_help()}); MASS is m1 "
         "(front/engine) or m2 (compartment). Default mass: EV5 SENLOC ENGN -> m1, other "
-        "locations -> m2; CSV: the sidecar's sensor_mass. Default channel: the primary X "
-        "accelerometer",
+        "locations -> m2; CSV: the sidecar's sensor_mass. `barrier` is the barrier's total "
+        "force (the sum of its X load cells, EV5 vehicle 0), fitted as the acceleration of "
+        "the car's centre of mass. Default channel: the primary X accelerometer",
     )
 
 

@@ -91,7 +91,8 @@ def window_residuals(fits: dict[str, CandidateFit], windows: list[MismatchWindow
 
 
 def _body_channel(fit: CandidateFit) -> int:
-    """Index of the channel whose kinematics stand for the car's (m2 first)."""
+    """Index of the channel whose kinematics stand for the car's (m2 first; the barrier
+    force, the centre of mass's, is a car's kinematics too)."""
     masses = [ch.obs.mass for ch in fit.likelihood.channels]
     return masses.index("m2") if "m2" in masses else 0
 
@@ -133,7 +134,7 @@ def _model_kinematics(fit: CandidateFit) -> dict[str, float]:
     theta = posterior_mean_theta(fit)[None, : lik.n_model]
     grid = ch.obs.grid
     resp = lik.model.simulate(theta, grid, (ch.obs.output,))
-    acc = cfc_filter(resp[ch.obs.output][0], grid.dt_s, lik.config.cfc)
+    acc = cfc_filter(ch.obs.model_signal(resp)[0], grid.dt_s, lik.config.cfc)
     out = _kinematics(grid, acc, lik.model.vehicle.v0_mps)
     out["permanent_crush_m"] = float(lik.predicted_crush(resp.scalars, 1)[0])
     return out

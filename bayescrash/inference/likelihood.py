@@ -408,7 +408,7 @@ class CrashLikelihood:
         resp = self.model.simulate(theta_model, self.sim_grid, self.outputs, **extra)
         preds = {}
         for ch in self.channels:
-            acc = resp[ch.obs.output]
+            acc = ch.obs.model_signal(resp)
             preds[ch.obs.name] = acc @ ch.operator
             if ch.velocity is not None:
                 preds[ch.velocity.name] = acc @ ch.velocity.operator

@@ -1,7 +1,9 @@
 """The recorded channels a calibration fits, as small value objects.
 
 An :class:`Observation` is one acceleration channel, the model mass it measures, its
-samples, grid and fit window. See docs/calibration.md#which-mass-a-channel-measures.
+samples, grid and fit window; or the barrier's total force, seen as the acceleration of
+the car's centre of mass. See docs/calibration.md#which-mass-a-channel-measures and
+docs/calibration.md#barrier-force.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bayescrash.errors import InvalidParameterError
-from bayescrash.recordings import SENSOR_MASSES, Channel, Recording
+from bayescrash.recordings import BARRIER, SENSOR_MASSES, Channel, Recording
 from bayescrash.signal.grid import TimeGrid
 
 #: Default fit window (s): first contact to 150 ms, which covers a frontal barrier pulse.
@@ -24,6 +26,9 @@ M1_SENLOCS: frozenset[str] = frozenset({"ENGN"})
 #: Fewest samples a windowed channel may have.
 MIN_WINDOW_SAMPLES = 20
 
+#: What an observation may measure: a model mass, or the barrier (its total force).
+TARGETS: tuple[str, ...] = (*SENSOR_MASSES, BARRIER)
+
 
 @dataclass(frozen=True, eq=False)
 class Observation:
@@ -34,9 +39,11 @@ class Observation:
     channel_id : str
         Channel id in the recording (``"093"``, ``"accel"``).
     mass : str
-        ``"m1"`` or ``"m2"``: the model mass whose acceleration this channel records.
+        ``"m1"`` or ``"m2"``: the model mass whose acceleration this channel records;
+        ``"barrier"``: the barrier's total force, as the acceleration of the centre of
+        mass ``-F / M`` (the model's ``barrier_force`` times :attr:`gain`).
     values : ndarray, shape (n,)
-        Raw samples (m/s^2), as in the recording.
+        Raw samples (m/s^2): as in the recording, or ``-F / M`` for the barrier.
     grid : TimeGrid
         Sample times of ``values``.
     window : tuple of float
@@ -45,6 +52,9 @@ class Observation:
         Sensor description for reports.
     prefilter : str
         Filter the recording says was already applied (``"none"``, ``"CFC60"``...).
+    gain : float
+        The model history :attr:`output` times ``gain`` is what ``values`` record
+        (1 for a mass; ``-1 / M`` for the barrier force, M the test mass in kg).
     """
 
     channel_id: str
@@ -54,12 +64,15 @@ class Observation:
     window: tuple[float, float] = DEFAULT_WINDOW_S
     location: str = ""
     prefilter: str = "none"
+    gain: float = 1.0
 
     def __post_init__(self) -> None:
-        if self.mass not in SENSOR_MASSES:
+        if self.mass not in TARGETS:
             raise InvalidParameterError(
-                f"channel {self.channel_id}: mass must be one of {SENSOR_MASSES}, got {self.mass!r}"
+                f"channel {self.channel_id}: mass must be one of {TARGETS}, got {self.mass!r}"
             )
+        if not (np.isfinite(self.gain) and self.gain != 0):
+            raise InvalidParameterError(f"channel {self.channel_id}: gain must be finite, nonzero")
         values = np.array(self.values, dtype=float).reshape(-1)
         values.flags.writeable = False
         object.__setattr__(self, "values", values)
@@ -69,8 +82,16 @@ class Observation:
 
     @property
     def output(self) -> str:
-        """Name of the simulated history this channel compares with (``"a1"``/``"a2"``)."""
-        return "a1" if self.mass == "m1" else "a2"
+        """Simulated history compared with (``"a1"``, ``"a2"`` or ``"barrier_force"``)."""
+        return {"m1": "a1", "m2": "a2"}.get(self.mass, "barrier_force")
+
+    def model_signal(self, histories) -> np.ndarray:
+        """What this channel would record of simulated ``histories`` (m/s^2), (n_sets, n).
+
+        ``histories`` maps output names to arrays (a :class:`Response` does).
+        """
+        signal = histories[self.output]
+        return signal if self.gain == 1.0 else signal * self.gain
 
     @property
     def name(self) -> str:
@@ -103,20 +124,31 @@ def _check_window(window: Sequence[float], grid: TimeGrid, channel_id: str) -> t
 
 
 def parse_channel_spec(text: str | int) -> tuple[str, str | None]:
-    """Split a channel choice ``"95:m1"`` into ``("95", "m1")``; ``"93"`` -> ``("93", None)``."""
+    """Split a channel choice ``"95:m1"`` into ``("95", "m1")``; ``"93"`` -> ``("93", None)``.
+
+    ``"barrier"`` (the sum of the barrier's load cells) -> ``("barrier", "barrier")``.
+    """
     key, _, mass = str(text).strip().partition(":")
     key, mass = key.strip(), mass.strip().lower()
     if not key:
         raise InvalidParameterError(f"channel choice {text!r} has no channel id (use ID or ID:m1)")
-    if mass and mass not in SENSOR_MASSES:
+    if key.lower() == BARRIER:
+        if mass not in ("", BARRIER):
+            raise InvalidParameterError(
+                f"channel choice {text!r}: the barrier force is the barrier's, not {mass!r}"
+            )
+        return BARRIER, BARRIER
+    if mass and mass not in TARGETS:
         raise InvalidParameterError(
-            f"channel choice {text!r}: mass must be one of {', '.join(SENSOR_MASSES)}, got {mass!r}"
+            f"channel choice {text!r}: mass must be one of {', '.join(TARGETS)}, got {mass!r}"
         )
     return key, (mass or None)
 
 
 def default_mass(channel: Channel, recording: Recording) -> str:
     """Mass a channel stands for when the caller does not say (see module docstring)."""
+    if channel.quantity == "force" and channel.vehicle_no == 0:
+        return BARRIER
     if channel.senloc:
         return "m1" if channel.senloc.upper() in M1_SENLOCS else "m2"
     return recording.metadata.sensor_mass_for(channel.id)
@@ -127,15 +159,39 @@ def observation_from_channel(
     mass: str,
     window: Sequence[float] = DEFAULT_WINDOW_S,
     prefilter: str = "none",
+    test_mass_kg: float | None = None,
 ) -> Observation:
-    """An :class:`Observation` of one recording channel (acceleration, m/s^2)."""
-    if channel.quantity != "acceleration":
-        raise InvalidParameterError(
-            f"channel {channel.id} records {channel.quantity}, not acceleration; "
-            "only acceleration channels can be fitted"
-        )
+    """An :class:`Observation` of one recording channel.
+
+    An acceleration channel of mass ``"m1"``/``"m2"`` is kept as it is (m/s^2). A
+    force channel of the ``"barrier"`` becomes the acceleration of the centre of mass,
+    ``-F_push / M`` with ``M = test_mass_kg``; the push's sign is the one whose impulse
+    over the fit window is positive (a load-cell wall may read a push either way).
+    """
     grid = TimeGrid(channel.t0_s, channel.dt_s, channel.n_samples)
     location = channel.location or channel.comment
+    if mass == BARRIER:
+        if channel.quantity != "force":
+            raise InvalidParameterError(
+                f"channel {channel.id} records {channel.quantity}; only a force channel can be "
+                "the barrier (choose 'barrier' for the sum of the barrier's load cells)"
+            )
+        if test_mass_kg is None or not test_mass_kg > 0:
+            raise InvalidParameterError("the barrier force needs the test mass (kg)")
+        window = _check_window(window, grid, channel.id)
+        inside = (grid.times >= window[0]) & (grid.times <= window[1])
+        push = 1.0 if np.sum(channel.values[inside]) >= 0 else -1.0
+        values = -push * channel.values / test_mass_kg
+        return Observation(
+            channel.id, mass, values, grid, window, location, prefilter, -1.0 / test_mass_kg
+        )
+    if channel.quantity != "acceleration":
+        force = channel.quantity == "force"
+        hint = " (a barrier force channel is chosen as ID:barrier)" if force else ""
+        raise InvalidParameterError(
+            f"channel {channel.id} records {channel.quantity}, not acceleration; "
+            f"only acceleration channels can be fitted to a mass{hint}"
+        )
     return Observation(channel.id, mass, channel.values, grid, tuple(window), location, prefilter)
 
 
@@ -150,7 +206,8 @@ def observations_from_recording(
     ----------
     recording : Recording
     channels : iterable of str or int, optional
-        Channel choices ``"93"``, ``95``, ``"95:m1"``; default: the recording's
+        Channel choices ``"93"``, ``95``, ``"95:m1"``, ``"barrier"`` (the sum of the
+        barrier's load cells, :meth:`Recording.barrier_force`); default: the recording's
         primary X accelerometer (:meth:`Recording.default_channel_id`).
     window : (float, float)
         Fit window (s).
@@ -167,7 +224,11 @@ def observations_from_recording(
         if any(o.channel_id == chan.id for o in out):
             raise InvalidParameterError(f"channel {chan.id} chosen twice")
         mass = mass or default_mass(chan, recording)
-        out.append(observation_from_channel(chan, mass, window, recording.metadata.filter))
+        out.append(
+            observation_from_channel(
+                chan, mass, window, recording.metadata.filter, recording.metadata.test_mass_kg
+            )
+        )
     dts = {o.grid.dt_s for o in out}
     if len(dts) > 1:
         raise InvalidParameterError(

@@ -101,7 +101,7 @@ def channel_curves(
         idx = _window_indices(ch)
         times = ch.obs.grid.t0_s + ch.obs.grid.dt_s * idx
         recording = cfc_filter(ch.obs.values, ch.obs.grid.dt_s, likelihood.config.cfc)[idx]
-        model = np.array(resp[ch.obs.output], dtype=float)
+        model = np.array(ch.obs.model_signal(resp), dtype=float)
         for f in (ch.obs.prefilter, likelihood.config.cfc):
             if parse_cfc(f) is not None:
                 model = cfc_filter(model, likelihood.dt, f)

@@ -29,6 +29,7 @@ from bayescrash.recordings.readers import (
     unregister_reader,
 )
 from bayescrash.recordings.recording import (
+    BARRIER,
     FILTERS,
     SENSOR_MASSES,
     Channel,
@@ -39,6 +40,7 @@ from bayescrash.recordings.recording import (
 )
 
 __all__ = [
+    "BARRIER",
     "FILTERS",
     "SENSOR_MASSES",
     "Channel",
@@ -72,7 +74,9 @@ def load_recording(path: str | Path, channels: Iterable[ChannelKey] | None = Non
         ``NAME.csv`` with its sidecar ``NAME.json``, ...
     channels : iterable of str or int, optional
         Channel ids to load (EV5 curve numbers such as ``93`` or ``"093"``, CSV
-        channel names). Default: every channel with data.
+        channel names). Default: every channel with data. ``"barrier"``
+        (:data:`BARRIER`, the total barrier force) loads every channel, so that
+        :meth:`Recording.barrier_force` finds all the load cells.
 
     Returns
     -------
@@ -85,6 +89,10 @@ def load_recording(path: str | Path, channels: Iterable[ChannelKey] | None = Non
         (see :mod:`bayescrash.recordings.validation`).
     """
     path = Path(path)
+    if channels is not None:
+        channels = list(channels)
+        if any(str(c).strip().lower() == BARRIER for c in channels):
+            channels = None
     return reader_for(path).read(path, channels)
 
 

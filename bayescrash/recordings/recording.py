@@ -18,6 +18,10 @@ from bayescrash.errors import RecordingError, UnknownChannelError
 #: Values accepted for :attr:`RecordingMetadata.sensor_mass` (or its mapping values).
 SENSOR_MASSES = ("m1", "m2")
 
+#: Channel choice meaning the total barrier force: the sum of the barrier's X-force
+#: load cells (EV5 vehicle number 0), see :meth:`Recording.barrier_force`.
+BARRIER = "barrier"
+
 #: Values accepted for :attr:`RecordingMetadata.filter`.
 FILTERS = ("none", "CFC60", "CFC180", "CFC600", "CFC1000")
 
@@ -309,8 +313,83 @@ class Recording:
         )
 
     def channel(self, key: ChannelKey) -> Channel:
-        """Return the channel ``key`` (accepts ``"93"``, ``"093"`` or ``93``)."""
+        """Return the channel ``key`` (accepts ``"93"``, ``"093"`` or ``93``).
+
+        ``"barrier"`` (:data:`BARRIER`) returns :meth:`barrier_force`.
+        """
+        if str(key).strip().lower() == BARRIER:
+            return self.barrier_force()
         return self.channels[self.resolve_id(key)]
+
+    def barrier_cells(self) -> tuple[Channel, ...]:
+        """The loaded X-force channels of the barrier (vehicle number 0), in file order."""
+        return tuple(
+            c
+            for c in self.channels.values()
+            if c.vehicle_no == 0 and c.quantity == "force" and c.axis.upper().startswith("X")
+        )
+
+    def barrier_force(self) -> Channel:
+        """Total barrier force: the sum of the barrier's X-force load cells (N).
+
+        The cells are summed over the time range they all cover (they must share one
+        sample interval and a grid offset of whole samples). The sign is the cells'
+        own (a load-cell wall may read a push as positive or negative; the
+        observation fixes the sign, see docs/calibration.md#barrier-force).
+
+        Raises
+        ------
+        UnknownChannelError
+            No barrier X-force channel is loaded.
+        RecordingError
+            The cells' sample grids do not line up.
+        """
+        cells = self.barrier_cells()
+        if not cells:
+            absent = sum(
+                m.quantity == "force" and "BARRIER" in m.description.upper()
+                for m in self.missing_channels()
+            )
+            hint = f"; the header lists {absent} barrier force channels without data" * bool(absent)
+            raise UnknownChannelError(
+                f"{self.metadata.source}: no barrier load-cell X force channel "
+                f"(vehicle number 0, force units, axis X) is loaded{hint}"
+            )
+        dt = cells[0].dt_s
+        if any(abs(c.dt_s - dt) > 1e-9 * dt for c in cells):
+            raise RecordingError(
+                f"{self.metadata.source}: barrier load cells have different sample intervals "
+                f"{sorted({c.dt_s for c in cells})}"
+            )
+        start = max(c.t0_s for c in cells)
+        end = min(c.end_s for c in cells)
+        if end <= start:
+            raise RecordingError(f"{self.metadata.source}: barrier load cells share no time range")
+        n = int(np.floor((end - start) / dt + 1e-6)) + 1
+        total = np.zeros(n)
+        for c in cells:
+            offset = (start - c.t0_s) / dt
+            if abs(offset - round(offset)) > 1e-6:
+                raise RecordingError(
+                    f"{self.metadata.source}: barrier load cell {c.id} is sampled off the "
+                    "other cells' grid"
+                )
+            total += c.values[round(offset) : round(offset) + n]
+        valid = [c.valid_until_s for c in cells if c.valid_until_s is not None]
+        return Channel(
+            BARRIER,
+            total,
+            start,
+            dt,
+            quantity="force",
+            si_units="N",
+            source_units=cells[0].source_units,
+            location=f"barrier load cells (sum of {len(cells)} X forces)",
+            axis=cells[0].axis,
+            comment=f"sum of channels {', '.join(c.id for c in cells)}",
+            valid_until_s=min(valid) if valid else None,
+            vehicle_no=0,
+        )
 
     def default_channel_id(self) -> str:
         """Id of the vehicle's primary X accelerometer with the most complete data.
