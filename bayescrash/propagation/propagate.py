@@ -61,6 +61,7 @@ METRIC_NAMES: tuple[str, ...] = (
     "olc_mps2",
     "chest_decel_peak_mps2",
     "chest_clip3ms_mps2",
+    "permanent_crush_m",
 )
 
 #: Units of each metric, for tables.
@@ -214,6 +215,7 @@ def propagate(
     rates = restraint_rates(restraint, occupant_mass_kg)
     comp = 0 if compartment == "m1" else 1
     out = np.empty((theta.shape[0], len(METRIC_NAMES)))
+    permanent = out[:, METRIC_NAMES.index("permanent_crush_m")]
     step = max(1, int(chunk))
     buffer = np.empty((len(HISTORY_OUTPUTS), step, n)) if model.is_linear else None
     for start in range(0, theta.shape[0], step):
@@ -221,10 +223,11 @@ def propagate(
         k = theta[sl].shape[0]
         if buffer is not None:  # the exact simulator writes the histories in place
             hist = buffer if k == step else np.empty((len(HISTORY_OUTPUTS), k, n))
-            model.simulate(theta[sl], grid, HISTORY_OUTPUTS, out=hist)
+            resp = model.simulate(theta[sl], grid, HISTORY_OUTPUTS, out=hist)
         else:
             resp = model.simulate(theta[sl], grid, HISTORY_OUTPUTS)
             hist = np.stack([resp[name] for name in HISTORY_OUTPUTS])
+        permanent[sl] = resp.scalars["permanent_crush_m"]
         _metrics_kernel(
             hist, dt, lo, hi, comp, model.vehicle.v0_mps, np.ascontiguousarray(rates[sl]),
             clip_samples(dt), out[sl],

@@ -29,8 +29,9 @@ class PosteriorOutcome:
     Attributes
     ----------
     design : str
-    draws : ndarray, shape (n_draws, 4)
-        Posterior draws of ``k1, k2, c1, c2`` (SI), chains flattened.
+    draws : ndarray, shape (n_draws, n_parameters)
+        Posterior draws of the model parameters ``parameter_names`` (SI), chains
+        flattened.
     idata : arviz.InferenceData or None
     converged : bool
     rhat_max, ess_bulk_min, wall_s : float
@@ -57,6 +58,7 @@ class PosteriorOutcome:
     lsq: dict = field(default_factory=dict)
     summary: dict = field(default_factory=dict)
     messages: list[str] = field(default_factory=list)
+    parameter_names: tuple[str, ...] = PARAMETER_NAMES
 
     def convergence(self) -> dict[str, Any]:
         """JSON-ready convergence info."""
@@ -94,6 +96,8 @@ def calibrate_design(
     quick: bool = False,
     window: Sequence[float] = (0.0, 0.15),
     checkpoint: Checkpoint | None = None,
+    extensions: Sequence[str] = (),
+    noise: str | None = None,
 ) -> PosteriorOutcome:
     """Calibrate the paper's model on ``recording`` under ``design``'s priors.
 
@@ -115,14 +119,21 @@ def calibrate_design(
         Fit window (s).
     checkpoint : Checkpoint, optional
         The sampler's checkpoint (``--resume``; see docs/reliability.md).
+    extensions : sequence of str
+        Physics extensions of the calibrated model.
+    noise : str, optional
+        Noise model of the likelihood (None: the default ``LikelihoodConfig()``).
 
     Returns
     -------
     PosteriorOutcome
     """
     from bayescrash.inference.calibrate import calibrate
+    from bayescrash.inference.likelihood import LikelihoodConfig
 
-    kw: dict[str, Any] = {"sampler": _settings(sampler, quick)}
+    kw: dict[str, Any] = {"sampler": _settings(sampler, quick), "extensions": tuple(extensions)}
+    if noise is not None:
+        kw["likelihood_config"] = LikelihoodConfig(noise=noise)
     if "n_starts" in sampler:
         kw["n_starts"] = int(sampler["n_starts"])
     elif quick:
@@ -133,8 +144,7 @@ def calibrate_design(
             recording, channels=list(channels) if channels else None, design=design,
             seed=seed, window=tuple(window), checkpoint=checkpoint, **kw,
         )  # fmt: skip
-    post = result.idata.posterior
-    draws = np.column_stack([np.asarray(post[n]).reshape(-1) for n in PARAMETER_NAMES])
+    draws = result.model_draws()
     rep = result.convergence
     return PosteriorOutcome(
         design=design.name, draws=draws, idata=result.idata, converged=bool(rep.converged),
@@ -143,6 +153,7 @@ def calibrate_design(
         stopped_by=str(result.summary.get("stopped_by", "")), reasons=tuple(rep.reasons),
         lsq={k: float(v) for k, v in result.lsq.values().items()}, summary=result.summary,
         messages=[str(w.message) for w in caught],
+        parameter_names=tuple(result.likelihood.model.parameter_names),
     )  # fmt: skip
 
 

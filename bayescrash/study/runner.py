@@ -1,7 +1,10 @@
-"""Run a design study: calibrate per design, propagate prior and posterior, compare.
+"""Run a design study: the literal per-design comparison and/or baseline + changes.
 
-:func:`run_study` computes and returns a :class:`StudyResult`;
-:func:`bayescrash.report.html.write_study_report` writes it. See
+:func:`run_study` computes and returns a :class:`StudyResult`: the ``[designs]`` section
+calibrates per design and propagates prior and posterior; the ``[changes]`` section
+(and a ``kind = "sweep"`` study) calibrates the baseline car once and compares designs
+as changes of it (:mod:`bayescrash.study.baseline`).
+:func:`bayescrash.report.study.write_study_report` writes it. See
 docs/studies.md#what-a-design-study-does.
 """
 
@@ -32,6 +35,7 @@ from bayescrash.propagation.propagate import (
 from bayescrash.recordings import Recording, load_recording
 from bayescrash.signal import cfc_filter, integrate_velocity
 from bayescrash.signal.grid import TimeGrid
+from bayescrash.study.baseline import ChangesResult, run_changes
 from bayescrash.study.calibration_adapter import PosteriorOutcome, calibrate_design, thin_draws
 from bayescrash.study.spec import StudySpec
 
@@ -89,11 +93,13 @@ class StudyResult:
     designs: list[DesignResult]
     wall_s: float = 0.0
     timings: dict[str, float] = field(default_factory=dict)
+    changes: ChangesResult | None = None
 
     @property
     def converged(self) -> bool:
-        """True when every design's sampler converged."""
-        return all(d.posterior.converged for d in self.designs)
+        """True when every sampler (each design's, the baseline's) converged."""
+        base = self.changes is None or self.changes.posterior.converged
+        return base and all(d.posterior.converged for d in self.designs)
 
     def comparison(self) -> dict[str, Any]:
         """Headline probabilities, prior sensitivity and narrowing (JSON-ready)."""
@@ -200,7 +206,7 @@ def run_study(
     step: Callable[[str], None] | None = None,
     checkpoint: Checkpoint | None = None,
 ) -> StudyResult:
-    """Run a ``kind = "designs"`` study.
+    """Run a ``kind = "designs"`` or ``kind = "sweep"`` study.
 
     Parameters
     ----------
@@ -212,8 +218,8 @@ def run_study(
     step : callable, optional
         Receives a line per step (default: printed to stderr, numbered).
     checkpoint : Checkpoint, optional
-        A checkpoint folder: each design's sampler saves its state in
-        ``checkpoint.sub(design name)``; with ``checkpoint.resume`` a killed study
+        A checkpoint folder: each design's sampler (and the baseline's) saves its
+        state in ``checkpoint.sub(name)``; with ``checkpoint.resume`` a killed study
         continues (finished designs take no step). See docs/reliability.md.
 
     Returns
@@ -221,7 +227,8 @@ def run_study(
     StudyResult
     """
     t_start = time.perf_counter()
-    n_steps = 2 * len(spec.designs) + 1
+    variants = spec.sweep.variants() if spec.sweep is not None else spec.changes
+    n_steps = 2 * len(spec.designs) + 1 + (2 if variants else 0)
     counter = iter(range(1, n_steps + 1))
     step = step or (lambda text: say(f"[{next(counter)}/{n_steps}] {text}"))
     rng = np.random.default_rng(seed)
@@ -229,17 +236,23 @@ def run_study(
     rec = load_study_recording(spec)
     vehicle = Vehicle.from_metadata(rec.metadata)
     grid = analysis_grid(rec, spec.horizon_s)
-    n_max = max(spec.quick_prior_draws if quick else spec.prior_draws, spec.posterior_draws)
-    restraint = spec.restraint.sample(rng, n_max)
     results, timings = [], {}
+    if spec.designs:
+        n_max = max(spec.quick_prior_draws if quick else spec.prior_draws, spec.posterior_draws)
+        restraint = spec.restraint.sample(rng, n_max)
     for i, d in enumerate(spec.designs):
         t0 = time.perf_counter()
         ck = checkpoint.sub(f"{i:02d}-{d.name}") if checkpoint is not None else None
         results.append(_design(spec, d, rec, vehicle, grid, restraint, rng, quick, step, ck))
         timings[d.name] = time.perf_counter() - t0
+    changes = None
+    if variants:
+        ck = checkpoint.sub("baseline") if checkpoint is not None else None
+        changes = run_changes(spec, variants, rec, grid, seed, quick, step, ck)
+        timings.update(changes.timings)
     channels = recorded_channels(spec, rec, vehicle.v0_mps)
     return StudyResult(spec, quick, seed, vehicle, grid, rec, channels, results,
-                       time.perf_counter() - t_start, timings)  # fmt: skip
+                       time.perf_counter() - t_start, timings, changes)  # fmt: skip
 
 
 # -- comparison ----------------------------------------------------------------------------

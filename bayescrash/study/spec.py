@@ -11,27 +11,37 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import tomllib
 
 from bayescrash.errors import BayescrashInputError, StudySpecError
 from bayescrash.inference.designs import DESIGNS, Design, design_from_mapping, get_design
+from bayescrash.model.paper import PARAMETER_NAMES
 from bayescrash.propagation.occupant import RestraintPriors
 from bayescrash.propagation.propagate import METRIC_NAMES
-from bayescrash.resources import STUDIES, default_recording_path, study_names
+from bayescrash.resources import STUDIES, default_recording_path, repo_root, study_names
+from bayescrash.study.changes import MODES, DesignChange, Variant
 
 __all__ = [
     "KINDS",
     "OCCUPANT_METRICS",
+    "REPO_PREFIX",
     "SAMPLER_KEYS",
+    "BaselineCar",
     "StudySpec",
     "StudySpecError",
+    "SweepFactor",
+    "SweepSpec",
     "load_study",
     "parse_study",
     "study_path",
 ]
 
 #: Study kinds.
-KINDS = ("designs", "paper")
+KINDS = ("designs", "paper", "sweep")
+#: A recording path starting with this resolves against the repository (the folder
+#: holding the ``bayescrash`` package), e.g. ``repo:../shared/nhtsa/v10146``.
+REPO_PREFIX = "repo:"
 #: Metrics that can be the headline occupant load.
 OCCUPANT_METRICS = ("olc_mps2", "chest_decel_peak_mps2", "chest_clip3ms_mps2")
 #: Keys of ``[sampler]`` (and ``[sampler.quick]``) and their types.
@@ -51,6 +61,90 @@ def study_path(name: str) -> Path:
             "(or pass --study FILE)"
         )
     return path
+
+
+@dataclass(frozen=True)
+class BaselineCar:
+    """How the baseline car is calibrated and sampled (``[baseline]``).
+
+    Attributes
+    ----------
+    prior : str
+        Prior design of the one baseline calibration (default ``"default"``).
+    extensions : tuple of str
+        Physics extensions of the calibrated model.
+    noise : str
+        Noise model of the likelihood (default ``"gp"``, the package default).
+    draws, quick_draws : int
+        Car draws (posterior sample indices shared by every design), full and --quick.
+    restraint_per_car : int
+        Restraint draws per car draw (the variance split needs >= 2).
+    """
+
+    prior: str = "default"
+    extensions: tuple[str, ...] = ()
+    noise: str = "gp"
+    draws: int = 2000
+    quick_draws: int = 400
+    restraint_per_car: int = 4
+
+
+@dataclass(frozen=True)
+class SweepFactor:
+    """One swept design factor: scale ``targets`` together by each grid value.
+
+    Attributes
+    ----------
+    targets : tuple of str
+        Parameters multiplied by the factor (``("k1", "k2")``: scaled together).
+    values : tuple of float
+        The grid, increasing.
+    spacing : {"log", "linear"}
+    rel_sd : float
+        Uncertainty of each change (as :class:`DesignChange`).
+    """
+
+    targets: tuple[str, ...]
+    values: tuple[float, ...]
+    spacing: str = "log"
+    rel_sd: float = 0.0
+
+    @property
+    def label(self) -> str:
+        """``"c1 scale"`` or ``"k1, k2 scale"``."""
+        return f"{', '.join(self.targets)} scale"
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A sweep over one or two factors (``[sweep]``); two factors give their full grid."""
+
+    factors: tuple[SweepFactor, ...]
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """Grid shape, one axis per factor."""
+        return tuple(len(f.values) for f in self.factors)
+
+    def points(self) -> list[tuple[float, ...]]:
+        """Grid points in C order (the last factor varies fastest)."""
+        return [
+            tuple(f.values[i] for f, i in zip(self.factors, idx, strict=True))
+            for idx in np.ndindex(*self.shape)
+        ]
+
+    def variants(self) -> tuple[Variant, ...]:
+        """One :class:`Variant` per grid point, in :meth:`points` order."""
+        out = []
+        for point in self.points():
+            changes = tuple(
+                DesignChange(t, "scale", v, f.rel_sd)
+                for f, v in zip(self.factors, point, strict=True)
+                for t in f.targets
+            )
+            name = ", ".join(f"{f.label} {v:.4g}" for f, v in zip(self.factors, point, strict=True))
+            out.append(Variant(name, changes))
+        return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -83,6 +177,9 @@ class StudySpec:
     output_dir: Path | None
     source: Path | None = None
     extra: Mapping[str, Any] = field(default_factory=dict)
+    baseline_car: BaselineCar = field(default_factory=BaselineCar)
+    changes: tuple[Variant, ...] = ()
+    sweep: SweepSpec | None = None
 
     @property
     def design_names(self) -> tuple[str, ...]:
@@ -156,9 +253,13 @@ def _text(value: Any, key: str) -> str:
 def _recording(table: dict, base: Path) -> tuple[Path, dict | None, tuple[float, float]]:
     t = _check_keys(table, "recording", ("path", "channels", "fit_window_s"))
     raw = _text(t.get("path", "default"), "recording.path")
-    path = default_recording_path() if raw == "default" else Path(raw).expanduser()
-    if raw != "default" and not path.is_absolute():
-        path = base / path
+    if raw == "default":
+        path = default_recording_path()
+    elif raw.startswith(REPO_PREFIX):
+        path = (repo_root() / raw.removeprefix(REPO_PREFIX)).resolve()
+    else:
+        path = Path(raw).expanduser()
+        path = path if path.is_absolute() else base / path
     channels = None
     if "channels" in t:
         ch = t["channels"]
@@ -275,10 +376,103 @@ def _paper(table: Any) -> dict[str, Any]:
     return t
 
 
+_BASELINE_KEYS = ("prior", "extensions", "noise", "draws", "quick_draws", "restraint_per_car")
+
+
+def _baseline(table: Any) -> BaselineCar:
+    from bayescrash.inference.noise import noise_model_names
+    from bayescrash.model.physics import registered_names
+
+    t = _check_keys(table, "baseline", _BASELINE_KEYS)
+    prior = _choice(t.get("prior", "default"), "baseline.prior", tuple(DESIGNS))
+    ext = t.get("extensions", [])
+    if not isinstance(ext, list):
+        raise _fail("baseline.extensions", f"must be a list of extension names, got {ext!r}")
+    for name in ext:
+        _choice(name, "baseline.extensions", registered_names())
+    if len(set(ext)) != len(ext):
+        raise _fail("baseline.extensions", f"lists an extension twice: {ext!r}")
+    noise = _choice(t.get("noise", "gp"), "baseline.noise", noise_model_names())
+    counts = {k: _integer(t[k], f"baseline.{k}") for k in _BASELINE_KEYS[3:] if k in t}
+    return BaselineCar(prior, tuple(ext), noise, **counts)
+
+
+def _parameter_names(car: BaselineCar) -> tuple[str, ...]:
+    from bayescrash.model.physics import get_extension
+
+    ext = tuple(p.name for e in car.extensions for p in get_extension(e).parameters)
+    return (*PARAMETER_NAMES, *ext)
+
+
+_CONDITION_KEYS = ("description", "impact_speed_kmh", "payload_kg")
+
+
+def _change(entry: Any, key: str) -> DesignChange:
+    t = _check_keys(entry, key, (*MODES, "rel_sd"))
+    modes = [m for m in MODES if m in t]
+    if len(modes) != 1:
+        raise _fail(key, "needs exactly one of 'scale' (x calibrated value) or 'set' (SI value)")
+    mode = modes[0]
+    value = _number(t[mode], f"{key}.{mode}")
+    rel_sd = _number(t.get("rel_sd", 0.0), f"{key}.rel_sd", strict=False)
+    return DesignChange(key.rsplit(".", 1)[-1], mode, value, rel_sd)
+
+
+def _changes(table: Any, names: tuple[str, ...]) -> tuple[Variant, ...]:
+    if not isinstance(table, Mapping) or not table:
+        raise _fail("changes", "must hold one [changes.NAME] table per design")
+    out = []
+    for name, entry in table.items():
+        where = f"changes.{name}"
+        t = _check_keys(entry, where, (*_CONDITION_KEYS, *names))
+        changes = tuple(_change(t[k], f"{where}.{k}") for k in names if k in t)
+        speed = t.get("impact_speed_kmh")
+        speed = None if speed is None else _number(speed, f"{where}.impact_speed_kmh") / 3.6
+        payload = _number(t.get("payload_kg", 0.0), f"{where}.payload_kg", strict=False)
+        if not changes and speed is None and payload == 0:
+            raise _fail(where, f"changes nothing; give a parameter ({', '.join(names)}), "
+                               "impact_speed_kmh or payload_kg")  # fmt: skip
+        text = _text(t.get("description", ""), f"{where}.description")
+        out.append(Variant(str(name), changes, speed, payload, text))
+    return tuple(out)
+
+
+_FACTOR_KEYS = ("targets", "from", "to", "points", "spacing", "rel_sd")
+
+
+def _sweep(table: Any, names: tuple[str, ...]) -> SweepSpec:
+    t = _check_keys(table, "sweep", ("factors",))
+    factors = t.get("factors")
+    if not isinstance(factors, list) or not 1 <= len(factors) <= 2:
+        raise _fail("sweep.factors", "needs one or two [[sweep.factors]] tables")
+    out = []
+    for i, entry in enumerate(factors):
+        where = f"sweep.factors[{i}]"
+        f = _check_keys(entry, where, _FACTOR_KEYS)
+        targets = f.get("targets")
+        if not isinstance(targets, list) or not targets:
+            raise _fail(f"{where}.targets", f"must be a list of parameters from {names}")
+        for target in targets:
+            _choice(target, f"{where}.targets", names)
+        lo, hi = _pair([f.get("from"), f.get("to")], f"{where}.from/to")
+        if lo <= 0:
+            raise _fail(f"{where}.from", "scale factors must be > 0")
+        n = _integer(f.get("points", 9), f"{where}.points", 2)
+        spacing = _choice(f.get("spacing", "log"), f"{where}.spacing", ("log", "linear"))
+        grid = np.geomspace(lo, hi, n) if spacing == "log" else np.linspace(lo, hi, n)
+        rel_sd = _number(f.get("rel_sd", 0.0), f"{where}.rel_sd", strict=False)
+        values = tuple(float(f"{v:.12g}") for v in grid)  # 0.25..4 (odd n) has exactly 1.0
+        out.append(SweepFactor(tuple(targets), values, spacing, rel_sd))
+    swept = [t for f in out for t in f.targets]
+    if len(set(swept)) != len(swept):
+        raise _fail("sweep.factors", "two factors scale the same parameter")
+    return SweepSpec(tuple(out))
+
+
 # -- entry points -------------------------------------------------------------------------
 
 _TOP = ("study", "recording", "masses", "designs", "sampler", "propagation", "metrics",
-        "occupant", "output", "paper")  # fmt: skip
+        "occupant", "output", "paper", "baseline", "changes", "sweep")  # fmt: skip
 
 
 def parse_study(
@@ -305,12 +499,15 @@ def parse_study(
     study = _check_keys(top.get("study", {}), "study", ("name", "title", "kind", "description"))
     name = _text(study.get("name", name), "study.name")
     kind = _choice(study.get("kind", "designs"), "study.kind", KINDS)
-    if "designs" not in top:
-        raise _fail("designs", "missing table [designs] with compare = [design names]")
+    _check_sections(kind, top)
     path, channels, fit_window = _recording(top.get("recording", {}), base)
-    designs, baseline = _designs(top["designs"])
-    if kind == "designs" and len(designs) < 2:
+    designs, baseline = _designs(top["designs"]) if "designs" in top else ((), "")
+    if kind == "designs" and designs and len(designs) < 2:
         raise _fail("designs.compare", "a design study compares at least two designs")
+    car = _baseline(top.get("baseline", {}))
+    names = _parameter_names(car)
+    changes = _changes(top["changes"], names) if "changes" in top else ()
+    sweep = _sweep(top["sweep"], names) if "sweep" in top else None
     sampler = _sampler(top.get("sampler", {}), "sampler")
     quick = _sampler(dict(top.get("sampler", {})).get("quick", {}), "sampler.quick")
     prop_t = _check_keys(top.get("propagation", {}), "propagation", _PROPAGATION)
@@ -331,7 +528,29 @@ def parse_study(
         horizon_s=prop["horizon_s"], mean_window_s=tuple(prop["mean_window_s"]),
         headline=headline, metrics=metrics, compartment=compartment, restraint=restraint,
         output_dir=out_dir, extra=_paper(top.get("paper", {})),
+        baseline_car=car, changes=changes, sweep=sweep,
     )  # fmt: skip
+
+
+def _check_sections(kind: str, top: Mapping[str, Any]) -> None:
+    """Which tables each kind needs (designs: [designs] and/or [changes]; sweep: [sweep])."""
+    if kind == "sweep":
+        if "sweep" not in top:
+            raise _fail("sweep", "a kind = 'sweep' study needs a [sweep] table with factors")
+        for other in ("designs", "changes"):
+            if other in top:
+                raise _fail(other, "not used by a kind = 'sweep' study (use kind = 'designs')")
+        return
+    if "sweep" in top:
+        raise _fail("sweep", "only a kind = 'sweep' study has a [sweep] table")
+    if kind == "paper" and "designs" not in top:
+        raise _fail("designs", "missing table [designs] with compare = [design names]")
+    if "designs" not in top and "changes" not in top:
+        raise _fail(
+            "designs",
+            "missing table [designs] with compare = [design names] "
+            "(or [changes.NAME] tables for baseline + changes)",
+        )
 
 
 def load_study(path: str | Path) -> StudySpec:

@@ -57,6 +57,7 @@ def direct(theta, restraint, compartment="m2"):
             "barrier_force_peak_N": resp["barrier_force"][0].max(), "olc_mps2": pc.olc_mps2,
             "chest_decel_peak_mps2": chest["chest_decel_peak_mps2"][0],
             "chest_clip3ms_mps2": chest["chest_clip3ms_mps2"][0],
+            "permanent_crush_m": 0.0,  # the linear model is elastic
         })  # fmt: skip
     return {k: np.array([r[k] for r in rows]) for k in rows[0]}
 
