@@ -9,6 +9,8 @@ import argparse
 import textwrap
 from pathlib import Path
 
+import numpy as np
+
 from bayescrash.cli import concealed, runner
 from bayescrash.cli.options import add_resume_option
 
@@ -67,6 +69,13 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"`concealed` only: the recordings to score ({concealed.DEFAULT_SET})",
     )
     p.add_argument("--study", type=Path, metavar="FILE", help="run this study file instead")
+    p.add_argument(
+        "--recording",
+        type=Path,
+        metavar="PATH",
+        help="use this recording instead of the study file's [recording] path "
+        "(same channel mapping), e.g. an EV5 folder elsewhere",
+    )
     p.add_argument("--out", type=Path, metavar="DIR", help="output folder (reports/<study>/)")
     p.add_argument("--seed", type=int, default=0, help="random seed; same seed, same report (0)")
     p.add_argument(
@@ -86,7 +95,12 @@ def _spec(args, parser):
         parser.error("give a study NAME or --study FILE, not both")
     if not args.study and not args.name:
         parser.error("which study? e.g. `python -m bayescrash.study damping` (see --help)")
-    return load_study(args.study if args.study else study_path(args.name))
+    spec = load_study(args.study if args.study else study_path(args.name))
+    if args.recording is not None:
+        from dataclasses import replace
+
+        spec = replace(spec, recording=args.recording.expanduser().resolve())
+    return spec
 
 
 def execute(args, parser) -> int:
@@ -131,8 +145,13 @@ def execute(args, parser) -> int:
 
 
 def _headline(result) -> str:
-    comp = result.comparison()
     lines = [f"{result.spec.title}{' (QUICK RUN)' if result.quick else ''}"]
+    if result.changes is not None:
+        lines += _changes_headline(result)
+    if not result.designs:
+        return "\n".join(lines)
+    comp = result.comparison()
+    lines.append("  the seed paper's literal comparison (its priors as designs):")
     for d in result.designs:
         s = d.spreads()["posterior"][result.spec.headline]
         flag = "" if d.posterior.converged else "  NOT CONVERGED"
@@ -140,6 +159,26 @@ def _headline(result) -> str:
                      f"[{s['q05']:.1f}, {s['q95']:.1f}]{flag}")  # fmt: skip
     lines += [f"  {h['statement']}" for h in comp["headline"]]
     return "\n".join(lines)
+
+
+def _changes_headline(result) -> list[str]:
+    from bayescrash.report.changes import reading
+
+    c, head = result.changes, result.spec.headline
+    g = 9.80665
+    s = c.baseline.metrics["chest_decel_peak_mps2"]
+    q05, q95 = (float(x) for x in np.nanquantile(s, [0.05, 0.95]))
+    flag = "" if c.posterior.converged else "  NOT CONVERGED"
+    lines = [f"  baseline car (calibrated once): chest peak {np.nanmean(s):.0f} m/s^2 "
+             f"({np.nanmean(s) / g:.1f} g), 90% [{q05:.0f}, {q95:.0f}]{flag}"]  # fmt: skip
+    if result.spec.sweep is not None:
+        return lines
+    for v in c.variants:
+        p = v.paired[head]
+        lines.append(f"  {v.name:<18} d{head} {p['mean']:+8.1f} [{p['q05']:+.1f}, "
+                     f"{p['q95']:+.1f}]  P(improvement) = {p['p_improvement']:.2f} "
+                     f"({reading(p['p_improvement'], p['p_worse'])})")  # fmt: skip
+    return lines
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -15,6 +15,8 @@ import numpy as np
 
 from bayescrash.jsonutil import to_jsonable
 from bayescrash.propagation.propagate import METRIC_NAMES, METRIC_UNITS
+from bayescrash.report import changes as changes_report
+from bayescrash.report.changes_figures import write_figures as write_changes_figures
 from bayescrash.report.html import Document, write_document
 from bayescrash.report.study_figures import write_study_figures
 
@@ -28,9 +30,10 @@ _HEADLINE_METRICS = ("olc_mps2", "chest_decel_peak_mps2", "chest_clip3ms_mps2",
 
 def build_summary(result) -> dict[str, Any]:
     """The study's summary.json content."""
-    spec, comp = result.spec, result.comparison()
+    spec = result.spec
     out: dict[str, Any] = {
-        "study": spec.name, "title": spec.title, "quick": result.quick, "seed": result.seed,
+        "study": spec.name, "title": spec.title, "kind": spec.kind, "quick": result.quick,
+        "seed": result.seed,
         "converged": result.converged, "designs": list(spec.design_names),
         "recording": str(spec.recording), "channels": dict(spec.channels or {}),
         "vehicle": {"m1_kg": result.vehicle.m1_kg, "m2_kg": result.vehicle.m2_kg,
@@ -39,8 +42,15 @@ def build_summary(result) -> dict[str, Any]:
         "occupant_model": {"restraint_priors": spec.restraint.describe()},
         "grid": {"dt_s": result.grid.dt_s, "n_samples": result.grid.n_samples,
                  "horizon_s": result.grid.t_end_s},
-        "metric_units": METRIC_UNITS, "wall_s": result.wall_s,
+        "metric_units": METRIC_UNITS, "wall_s": result.wall_s, "timings_s": result.timings,
     }  # fmt: skip
+    if result.changes is not None:
+        out.update(changes_report.changes_summary(result))
+    if not result.designs:
+        if not result.converged:
+            out["warning"] = "sampler NOT CONVERGED for the baseline calibration"
+        return jsonable(out)
+    comp = result.comparison()
     for d in result.designs:
         s = d.spreads()
         out[d.name] = {
@@ -53,6 +63,8 @@ def build_summary(result) -> dict[str, Any]:
     out["comparison"] = {k: v for k, v in comp.items() if k != "narrowing"}
     if not result.converged:
         bad = [d.name for d in result.designs if not d.posterior.converged]
+        if result.changes is not None and not result.changes.posterior.converged:
+            bad.append("the baseline calibration")
         out["warning"] = f"sampler NOT CONVERGED for {', '.join(bad)}"
     return jsonable(out)
 
@@ -67,7 +79,16 @@ def _write_csv(path: Path, header: list[str], rows: list[list[Any]]) -> Path:
 
 
 def write_tables(result, summary: dict, out: Path) -> dict[str, Path]:
-    """CSV tables of spreads, narrowing, sensitivity and probabilities."""
+    """CSV tables of spreads, narrowing, sensitivity, probabilities and paired differences."""
+    paths = {}
+    if result.changes is not None:
+        paths.update(changes_report.write_tables(result, out, _write_csv))
+    if result.designs:
+        paths.update(_design_tables(summary, out))
+    return paths
+
+
+def _design_tables(summary: dict, out: Path) -> dict[str, Path]:
     stats = ("mean", "sd", "q05", "q50", "q95", "n")
     spreads = [
         [d, st, m, METRIC_UNITS[m], *(summary[d][st][m][k] for k in stats)]
@@ -105,12 +126,6 @@ def _interval(s: dict) -> str:
 
 def _headline(doc: Document, result, summary: dict) -> None:
     spec, comp = result.spec, summary["comparison"]
-    if result.quick:
-        doc.add(
-            "warn",
-            "QUICK RUN (--quick): short sampler runs and fewer draws, for a first "
-            "look only; rerun without --quick before using these numbers.",
-        )
     for d in result.designs:
         if not d.posterior.converged:
             doc.add("warn", f"Sampler NOT CONVERGED for design {d.name}: "
@@ -161,10 +176,11 @@ def _setup(doc: Document, result) -> None:
             ["seed / quick", f"{result.seed} / {result.quick}"],
             ["run time", f"{result.wall_s:.1f} s"]]  # fmt: skip
     doc.table(["item", "value"], rows)
-    prior_rows = [
-        [d.name, p, txt] for d in result.designs for p, txt in d.design.describe().items()
-    ]
-    doc.table(["design", "parameter", "prior"], prior_rows, "Prior designs (SI units)")
+    if result.designs:
+        prior_rows = [
+            [d.name, p, txt] for d in result.designs for p, txt in d.design.describe().items()
+        ]
+        doc.table(["design", "parameter", "prior"], prior_rows, "Prior designs (SI units)")
 
 
 def _spreads(doc: Document, summary: dict) -> None:
@@ -237,9 +253,34 @@ def answer(summary: dict) -> str:
     )
 
 
+#: What the literal comparison is, said where it starts.
+LITERAL_NOTE = (
+    "What this section is: the seed paper's comparison taken literally. Each design is a "
+    "different prior (the paper's Monte Carlo means and sds), each calibrated separately "
+    "on the same recording of the same car. The recording barely informs these tight "
+    "priors, so the 'posterior' comparison is close to the prior Monte Carlo: it compares "
+    "the paper's assumptions, not two cars. The baseline + changes section above is the "
+    "comparison to use for a design decision."
+)
+
+
 def build_document(result, summary: dict, figures: dict[str, Path]) -> Document:
     """The report content (shared by HTML and Markdown)."""
     doc = Document(f"{result.spec.title} — design study report")
+    if result.quick:
+        doc.add(
+            "warn",
+            "QUICK RUN (--quick): short sampler runs and fewer draws, for a first "
+            "look only; rerun without --quick before using these numbers.",
+        )
+    if result.changes is not None:
+        changes_report.add_sections(doc, result, summary, figures)
+    if not result.designs:
+        _setup(doc, result)
+        return doc
+    if result.changes is not None:
+        doc.add("h2", "The seed paper's literal comparison: its priors as designs")
+        doc.add("note", LITERAL_NOTE)
     doc.add("p", answer(summary))
     _headline(doc, result, summary)
     doc.add("figure", (figures["occupant"], "Occupant-load distributions per design"))
@@ -278,6 +319,12 @@ def build_document(result, summary: dict, figures: dict[str, Path]) -> Document:
 
 def _netcdf(result, out: Path) -> dict[str, Path]:
     paths = {}
+    if result.changes is not None and result.changes.posterior.idata is not None:
+        p = out / "posterior_baseline.nc"
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            result.changes.posterior.idata.to_netcdf(str(p))
+        paths["posterior_baseline"] = p
     for d in result.designs:
         if d.posterior.idata is None:
             continue
@@ -298,7 +345,9 @@ def write_study_report(result, out_dir: str | Path) -> dict[str, Path]:
     paths["summary"].write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     paths.update(write_tables(result, summary, out))
     paths.update(_netcdf(result, out))
-    figures = write_study_figures(result, out)
+    figures = write_study_figures(result, out) if result.designs else {}
+    if result.changes is not None:
+        figures.update(write_changes_figures(result, out))
     paths.update(figures)
     paths.update(write_document(build_document(result, summary, figures), out))
     return paths
