@@ -16,16 +16,23 @@ from bayescrash.cli.options import add_resume_option
 
 EPILOG = textwrap.dedent(
     """\
-    what it does (kind = "designs", e.g. damping, stiffness):
+    what it does (kind = "designs", e.g. damping, stiffness, v10146):
       1. loads the study's recording (default: the bundled reconstruction of NHTSA
-         test 15005, data/nhtsa-15005-reconstruction/recording.csv) and maps its
-         channels to the model masses m1 / m2;
-      2. for each design: calibrates k1, k2, c1, c2 under the design's prior (emcee,
-         with convergence checks), then pushes prior draws (the paper's Monte Carlo)
-         and posterior draws through the exact simulator to pulse metrics and
-         occupant loads (OLC, restrained-occupant chest peak and 3 ms clip);
-      3. writes report.html (self-contained), report.md, summary.json, CSV tables,
+         test 15005, data/nhtsa-15005-reconstruction/recording.csv; or an EV5 test
+         such as ../shared/nhtsa/v10146) and maps its channels to the masses m1 / m2;
+      2. baseline + changes ([changes]): calibrates the car once (default priors and
+         likelihood), then evaluates each design as a change of that calibrated car
+         (c1 x 3.76 +/- 10%, 64 km/h, +150 kg, ...) on common posterior and restraint
+         draws: paired differences of every load with P(improvement), and how much
+         of each load's spread comes from the car and how much from the restraint;
+      3. the seed paper's literal comparison ([designs]): for each design, calibrates
+         k1, k2, c1, c2 under the design's prior, then pushes prior draws (the
+         paper's Monte Carlo) and posterior draws to pulse metrics and occupant loads
+         (OLC, restrained-occupant chest peak and 3 ms clip);
+      4. writes report.html (self-contained), report.md, summary.json, CSV tables,
          posterior NetCDF files and PNG figures into reports/<study>/.
+    kind = "sweep" (damping_sweep, stiffness_sweep) calibrates once and sweeps one or
+    two design factors over a grid, each point on the same draws.
     kind = "paper" replays the seed paper's chain (Table 1, the 70-140 ms mean,
     Figure 4, the regression, Tables 2 and 3) with our numbers beside the paper's.
 
@@ -37,6 +44,9 @@ EPILOG = textwrap.dedent(
       python -m bayescrash.study damping --quick    a first look in under a minute
       python -m bayescrash.study stiffness --seed 3 --out /tmp/stiff
       python -m bayescrash.study paper              the paper's numbers side by side
+      python -m bayescrash.study damping_sweep      c1 (x c2) on a grid, calibrated car
+      python -m bayescrash.study v10146             the real Camry test as the baseline
+      python -m bayescrash.study v10146 --recording DIR   its EV5 folder elsewhere
       python -m bayescrash.study concealed [SET_DIR]  score the diagnosis on a concealed set
                                                     (default data/concealed)
       python -m bayescrash.study --study my.toml    any study file (see docs/studies.md)
@@ -59,7 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "name",
         nargs="?",
-        help="study name: a bundled study file (damping, stiffness, paper) or `concealed`",
+        help="study name: a bundled study file (damping, stiffness, damping_sweep, "
+        "stiffness_sweep, v10146, paper) or `concealed`",
     )
     p.add_argument(
         "set_dir",

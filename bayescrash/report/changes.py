@@ -168,6 +168,19 @@ def reading(p_improvement: float, p_worse: float) -> str:
     return f"{'very likely' if p >= 0.95 else 'likely'} {sense}"
 
 
+#: Why the paired comparison is the one to use, when the literal one is in the report too.
+WHY = (
+    "Why this and not the literal comparison further down: there, each design replaces "
+    "the prior of every parameter (the paper's Monte Carlo means and sds) and is "
+    "calibrated separately; the recording informs those tight priors little, so each "
+    "posterior stays near its own prior and the difference is mostly the difference "
+    "between the paper's assumptions, compared as independent draws. Here the car is "
+    "what the test measured, only the stated parameters change, and the draws are "
+    "paired, so what stays uncertain about this car is shared by both sides instead of "
+    "being counted as a difference. Read a design decision from the paired differences."
+)
+
+
 def _fmt_d(p: dict, metric: str) -> str:
     if metric.endswith("_m"):
         return f"{1e3 * p['mean']:+.0f} mm [{1e3 * p['q05']:+.0f}, {1e3 * p['q95']:+.0f}]"
@@ -260,6 +273,8 @@ def add_sections(doc: Document, result, summary: dict, figures: dict[str, Path])
     doc.add("p", _prediction(result))
     if not sweep:
         doc.add("p", f"Conclusion ({LOAD_LABELS[spec.headline]}): {_conclusion(result, summary)}.")
+    if result.designs:
+        doc.add("p", WHY)
     base_rows = [
         [m, METRIC_UNITS[m], _fmt_load(summary["baseline_car"]["loads"][m], m)] for m in c.loads
     ]
