@@ -78,13 +78,13 @@ def plot_variance_split(changes, path: Path) -> Path:
     y = np.arange(len(rows))
     for ax, m in zip(np.atleast_1d(axes), loads, strict=True):
         car = np.array([r.split[m]["car_share"] for r in rows], dtype=float)
-        ax.barh(y, car, color="#1f77b4", label="car (posterior)")
+        ax.barh(y, car, color="#1f77b4", label="car (posterior, and the change's own uncertainty)")
         ax.barh(y, 1.0 - car, left=car, color="#ff7f0e", label="restraint")
         ax.set_xlim(0, 1)
         ax.set_xlabel(f"share of Var {LOAD_LABELS.get(m, m)}", fontsize=8)
     first = np.atleast_1d(axes)[0]
     first.set_yticks(y, [r.name for r in rows], fontsize=8)
-    first.legend(fontsize=7, loc="lower left")
+    fig.legend(*first.get_legend_handles_labels(), loc="outside lower center", ncols=2, fontsize=8)
     fig.suptitle("Where the spread comes from (law of total variance)")
     return _save(fig, path)
 
