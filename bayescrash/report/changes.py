@@ -289,8 +289,9 @@ def add_sections(doc: Document, result, summary: dict, figures: dict[str, Path])
             (
                 figures["sweep"],
                 "Each load against the swept factor: median, 50 % "
-                "and 90 % bands (top); probability that the point beats the "
-                "baseline, paired over common draws (bottom)",
+                "and 90 % bands (top; with two factors, one line per value of the second "
+                "and the 90 % band of the middle one); probability that the point beats "
+                "the baseline, paired over common draws (bottom)",
             ),
         )
         rows = []

@@ -122,7 +122,8 @@ def plot_sweep(result, path: Path) -> Path:
                 if len(shape) == 1
                 else f"{sweep.factors[1].label} {sweep.factors[1].values[k]:.3g}"
             )
-            ax.fill_between(x, qk[:, 0], qk[:, 4], color=c, alpha=0.15, lw=0)
+            if n_lines == 1 or k == n_lines // 2:  # 90 % band of the middle line only
+                ax.fill_between(x, qk[:, 0], qk[:, 4], color=c, alpha=0.15, lw=0)
             ax.fill_between(x, qk[:, 1], qk[:, 3], color=c, alpha=0.35, lw=0)
             ax.plot(x, qk[:, 2], color=c, lw=1.2, label=label)
             axp.plot(x, pk, "o-", color=c, ms=3, lw=1)
@@ -136,6 +137,9 @@ def plot_sweep(result, path: Path) -> Path:
         axp.tick_params(labelsize=7)
         if sweep.factors[0].spacing == "log":
             axp.set_xscale("log")
+            ticks = x[:: max(1, (len(x) - 1) // 4)]
+            axp.set_xticks(ticks, [f"{t:.3g}" for t in ticks])
+            axp.minorticks_off()
     axes[1, 0].set_ylabel("P(beats baseline)")
     axes[0, 0].set_ylabel("load: median, 50 % and 90 % bands")
     if len(shape) == 2:
