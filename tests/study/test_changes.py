@@ -161,3 +161,45 @@ def test_paired_improvement_sense():
     assert p["p_improvement"] == 0.75 and p["p_worse"] == 0.25 and p["mean"] == 6.25
     q = paired(-softer, -base, "olc_mps2")  # loads: lower is better
     assert q["p_improvement"] == 0.75
+
+
+def test_a_study_with_both_sections_keeps_the_literal_keys(
+    tmp_path, make_pulse, write_quick_study, capsys
+):
+    import json
+
+    from bayescrash.cli.study import main
+    from bayescrash.recordings.csvio import write_recording_csv
+
+    csv_path, _ = write_recording_csv(make_pulse(3), tmp_path / "pulse.csv")
+    study = write_quick_study(tmp_path / "both.toml", csv_path)
+    study.write_text(
+        study.read_text()
+        + """
+[baseline]
+noise = "ar1"
+quick_draws = 30
+restraint_per_car = 2
+[changes.stiffer]
+k1 = { scale = 1.5 }
+[changes.same]
+c2 = { scale = 1.0 }
+"""
+    )
+    out = tmp_path / "out"
+    assert main(["--study", str(study), "--out", str(out), "--quick", "--seed", "1"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    for design in ("weak_damping", "strong_damping"):  # the conventions' keys, unchanged
+        for stage in ("prior", "posterior"):
+            for m in ("peak_accel_m1_mps2", "peak_accel_m2_mps2", "mean_accel_m1_mps2",
+                      "mean_accel_m2_mps2", "olc_mps2"):  # fmt: skip
+                assert set(summary[design][stage][m]) >= {"mean", "sd", "q05", "q95"}
+    same = summary["changes"]["same"]["paired"]
+    assert all(p["mean"] == 0 and p["q05"] == 0 and p["q95"] == 0 for p in same.values())
+    stiffer = summary["changes"]["stiffer"]["paired"]["peak_accel_m2_mps2"]
+    assert stiffer["p_worse"] > 0.9  # stiffer springs, harder pulse: an independent physics fact
+    assert len(summary["baseline_car"]["car_indices"]) == 30
+    html = (out / "report.html").read_text()
+    assert "Baseline + changes" in html and "literal comparison" in html
+    assert (out / "tables" / "paired.csv").is_file() and (out / "fig_paired.png").is_file()
+    assert "P(improvement)" in capsys.readouterr().out
