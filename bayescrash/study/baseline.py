@@ -137,16 +137,16 @@ def extrapolation(
     if variant.changes_conditions:
         statement = (
             f"Extrapolated: {e_ratio:.2f} x the tested kinetic energy (speed x{s_ratio:.3f}, "
-            f"mass x{m_ratio:.3f}); {100 * beyond:.0f}% of draws crush beyond the tested "
-            f"95% crush ({tested * 1e3:.0f} mm). The lumped model's k and c were fitted at "
-            "one speed and are taken as speed- and crush-independent: the prediction "
-            "is only as good as that assumption (a real front structure crushes "
-            "progressively, it is not a linear spring)."
+            f"mass x{m_ratio:.3f}); {100 * beyond:.0f}% of draws crush beyond the range the "
+            f"test exercised (the baseline's 95% crush, {tested * 1e3:.0f} mm). The lumped "
+            "model's k and c were fitted at one speed and are taken as speed- and "
+            "crush-independent: the prediction is only as good as that assumption (a real "
+            "front structure crushes progressively, it is not a linear spring)."
         )
     else:
         statement = (
-            f"Same test conditions; {100 * beyond:.0f}% of draws crush beyond the tested "
-            f"95% crush ({tested * 1e3:.0f} mm)."
+            f"Same test conditions; {100 * beyond:.0f}% of draws crush beyond the range the "
+            f"test exercised (the baseline's 95% crush, {tested * 1e3:.0f} mm)."
         )
     return {"speed_ratio": s_ratio, "mass_ratio": m_ratio, "energy_ratio": e_ratio,
             "p_crush_beyond_tested": beyond, "tested_crush_q95_m": tested,
