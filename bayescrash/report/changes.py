@@ -193,7 +193,7 @@ def _fmt_load(s: dict, metric: str) -> str:
     return f"{s['mean']:.1f} [{s['q05']:.1f}, {s['q95']:.1f}]"
 
 
-def _conclusion(result, summary: dict) -> str:
+def _conclusion(result) -> str:
     """What a reviewer should conclude from the changes, and why."""
     c = result.changes
     head = result.spec.headline
@@ -272,7 +272,7 @@ def add_sections(doc: Document, result, summary: dict, figures: dict[str, Path])
     )
     doc.add("p", _prediction(result))
     if not sweep:
-        doc.add("p", f"Conclusion ({LOAD_LABELS[spec.headline]}): {_conclusion(result, summary)}.")
+        doc.add("p", f"Conclusion ({LOAD_LABELS[spec.headline]}): {_conclusion(result)}.")
     if result.designs:
         doc.add("p", WHY)
     base_rows = [

@@ -19,6 +19,7 @@ import numpy as np
 
 from bayescrash.errors import InvalidParameterError
 from bayescrash.model.crash_model import CrashModel
+from bayescrash.model.vehicle import Vehicle
 from bayescrash.propagation.occupant import RestraintPriors
 from bayescrash.propagation.propagate import propagate
 from bayescrash.signal.grid import TimeGrid
@@ -154,8 +155,6 @@ class Variant:
         v = base.vehicle
         if not self.changes_conditions:
             return base
-        from bayescrash.model.vehicle import Vehicle
-
         speed = v.v0_mps if self.impact_speed_mps is None else self.impact_speed_mps
         return CrashModel(Vehicle(v.m1_kg, v.m2_kg + self.payload_kg, speed), base.extension_names)
 
