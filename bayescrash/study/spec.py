@@ -415,7 +415,10 @@ def _change(entry: Any, key: str) -> DesignChange:
     mode = modes[0]
     value = _number(t[mode], f"{key}.{mode}")
     rel_sd = _number(t.get("rel_sd", 0.0), f"{key}.rel_sd", strict=False)
-    return DesignChange(key.rsplit(".", 1)[-1], mode, value, rel_sd)
+    try:
+        return DesignChange(key.rsplit(".", 1)[-1], mode, value, rel_sd)
+    except BayescrashInputError as exc:
+        raise _fail(key, str(exc)) from None
 
 
 def _changes(table: Any, names: tuple[str, ...]) -> tuple[Variant, ...]:
@@ -433,10 +436,15 @@ def _changes(table: Any, names: tuple[str, ...]) -> tuple[Variant, ...]:
             raise _fail(where, f"changes nothing; give a parameter ({', '.join(names)}), "
                                "impact_speed_kmh or payload_kg")  # fmt: skip
         text = _text(t.get("description", ""), f"{where}.description")
-        out.append(Variant(str(name), changes, speed, payload, text))
+        try:
+            out.append(Variant(str(name), changes, speed, payload, text))
+        except BayescrashInputError as exc:
+            raise _fail(where, str(exc)) from None
     return tuple(out)
 
 
+#: Largest grid per sweep factor.
+MAX_SWEEP_POINTS = 101
 _FACTOR_KEYS = ("targets", "from", "to", "points", "spacing", "rel_sd")
 
 
@@ -458,6 +466,8 @@ def _sweep(table: Any, names: tuple[str, ...]) -> SweepSpec:
         if lo <= 0:
             raise _fail(f"{where}.from", "scale factors must be > 0")
         n = _integer(f.get("points", 9), f"{where}.points", 2)
+        if n > MAX_SWEEP_POINTS:
+            raise _fail(f"{where}.points", f"at most {MAX_SWEEP_POINTS} points, got {n}")
         spacing = _choice(f.get("spacing", "log"), f"{where}.spacing", ("log", "linear"))
         grid = np.geomspace(lo, hi, n) if spacing == "log" else np.linspace(lo, hi, n)
         rel_sd = _number(f.get("rel_sd", 0.0), f"{where}.rel_sd", strict=False)

@@ -100,3 +100,16 @@ def test_an_extension_parameter_can_be_changed():
     spec = parse_study(data, "ext", Path("."))
     assert spec.changes[0].changes[0].target == name
     assert "changes.x.unload_x" in _error({"changes": {"x": {"unload_x": {"set": 5.0}}}})
+
+
+@pytest.mark.parametrize(
+    ("data", "key"),
+    [
+        ({"changes": {"x": {"c1": {"scale": 1e999}}}}, "changes.x.c1"),
+        ({"changes": {"x": {"payload_kg": 1e999}}}, "changes.x"),
+        ({"study": {"kind": "sweep"}, "sweep": {"factors": [{"targets": ["c1"], "from": 1,
+          "to": 2, "points": 10**6}]}}, "sweep.factors[0].points"),
+    ],
+)  # fmt: skip
+def test_values_out_of_range_name_the_key(data, key):
+    assert repr(key) in _error(data)
