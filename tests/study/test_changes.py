@@ -203,3 +203,23 @@ c2 = { scale = 1.0 }
     assert "Baseline + changes" in html and "literal comparison" in html
     assert (out / "tables" / "paired.csv").is_file() and (out / "fig_paired.png").is_file()
     assert "P(improvement)" in capsys.readouterr().out
+
+
+def test_an_extension_parameter_change_gives_permanent_crush(posterior, paper_vehicle):
+    model = CrashModel(paper_vehicle, ["plastic_unloading"])
+    elastic = np.column_stack([posterior, np.ones(posterior.shape[0])])  # unload_ratio 1
+    common = common_draws(elastic, 8, 1, RestraintPriors(), SEED)
+    names = model.parameter_names
+
+    def run(v):
+        return propagate_variant(common, v, names, model, GRID, "m2", 75.0, (0.07, 0.14), SEED)
+
+    base = run(Variant("baseline"))
+    plastic = run(Variant("plastic", (DesignChange("unload_ratio", "set", 5.0),)))
+    assert np.all(base["permanent_crush_m"] == 0.0)
+    # the unloading line from the maximum front crush x1_max reaches zero at x1_max (1 - 1/5)
+    np.testing.assert_allclose(
+        plastic["permanent_crush_m"], 0.8 * plastic["front_crush_m"], rtol=0.02
+    )
+    p = paired(plastic["permanent_crush_m"], base["permanent_crush_m"], "permanent_crush_m")
+    assert p["p_worse"] == 1.0 and p["mean"] > 0.1
