@@ -93,6 +93,7 @@ def changes_summary(result) -> dict[str, Any]:
                 "factor_values": list(point),
                 "loads": entry["loads"],
                 "paired": entry["paired"],
+                "extrapolation": entry["extrapolation"],
             }
         )
     out["sweep"] = {
@@ -272,7 +273,7 @@ def add_sections(doc: Document, result, summary: dict, figures: dict[str, Path])
     )
     doc.add("p", _prediction(result))
     if not sweep:
-        doc.add("p", f"Conclusion ({LOAD_LABELS[spec.headline]}): {_conclusion(result)}.")
+        doc.add("p", f"Conclusion on {LOAD_LABELS[spec.headline]}: {_conclusion(result)}.")
     if result.designs:
         doc.add("p", WHY)
     base_rows = [
@@ -301,15 +302,18 @@ def add_sections(doc: Document, result, summary: dict, figures: dict[str, Path])
                     p["name"],
                     *(
                         f"{_fmt_d(p['paired'][m], m)}; P = {p['paired'][m]['p_improvement']:.2f}"
-                        for m in c.loads[:3]
+                        for m in (*c.loads[:3], "dynamic_crush_m")
                     ),
+                    p["extrapolation"]["p_crush_beyond_tested"],
                 ]
             )
         doc.table(
-            ["point", *(f"Δ {LOAD_LABELS[m]}" for m in c.loads[:3])],
+            ["point", *(f"Δ {LOAD_LABELS[m]}" for m in (*c.loads[:3], "dynamic_crush_m")),
+             "P(crush beyond the tested range)"],
             rows,
-            "Paired difference to the baseline, mean [5 %, 95 %]; P = P(improvement)",
-        )
+            "Paired difference to the baseline, mean [5 %, 95 %]; P = P(improvement); the last "
+            "column: share of draws crushing beyond the baseline's 95 % crush (extrapolation)",
+        )  # fmt: skip
     else:
         rows = [
             [
