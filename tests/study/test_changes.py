@@ -223,3 +223,28 @@ def test_an_extension_parameter_change_gives_permanent_crush(posterior, paper_ve
     )
     p = paired(plastic["permanent_crush_m"], base["permanent_crush_m"], "permanent_crush_m")
     assert p["p_worse"] == 1.0 and p["mean"] > 0.1
+
+
+def test_a_two_factor_sweep_writes_its_report(fake_calibration, make_pulse, tmp_path):
+    import json
+
+    from bayescrash.recordings.csvio import write_recording_csv
+    from bayescrash.report.study import write_study_report
+    from bayescrash.study.runner import run_study
+
+    csv_path, _ = write_recording_csv(make_pulse(5), tmp_path / "pulse.csv")
+    factors = [{"targets": ["c1"], "from": 0.5, "to": 2.0, "points": 3},
+               {"targets": ["k1", "k2"], "from": 0.8, "to": 1.25, "points": 2}]  # fmt: skip
+    spec = _spec({"study": {"kind": "sweep"}, "recording": {"path": str(csv_path)},
+                  "sweep": {"factors": factors}}, tmp_path)  # fmt: skip
+    result = run_study(spec, seed=SEED, quick=True, step=lambda s: None)
+    paths = write_study_report(result, tmp_path / "out")
+    summary = json.loads(paths["summary"].read_text())
+    assert summary["designs"] == [] and summary["sweep"]["shape"] == [3, 2]
+    points = summary["sweep"]["points"]
+    assert [p["factor_values"] for p in points[:2]] == [[0.5, 0.8], [0.5, 1.25]]
+    # softer springs (0.8) give a lower OLC than stiffer ones (1.25) at the same c1, draw by draw
+    assert points[0]["paired"]["olc_mps2"]["mean"] < points[1]["paired"]["olc_mps2"]["mean"]
+    html = paths["html"].read_text()
+    assert html.count("data:image/png;base64,") >= 2 and "Sweep on the calibrated car" in html
+    assert (tmp_path / "out" / "tables" / "sweep.csv").is_file()
