@@ -188,6 +188,10 @@ def _fmt_d(p: dict, metric: str) -> str:
     return f"{p['mean']:+.1f} [{p['q05']:+.1f}, {p['q95']:+.1f}]"
 
 
+def _fmt_sd(sd: float, metric: str) -> str:
+    return f"{1e3 * sd:.0f} mm" if metric.endswith("_m") else f"{sd:.1f}"
+
+
 def _fmt_load(s: dict, metric: str) -> str:
     if metric.endswith("_m"):
         return f"{1e3 * s['mean']:.0f} mm [{1e3 * s['q05']:.0f}, {1e3 * s['q95']:.0f}]"
@@ -321,7 +325,7 @@ def add_sections(doc: Document, result, summary: dict, figures: dict[str, Path])
                 v.variant.describe(),
                 LOAD_LABELS.get(m, m),
                 _fmt_d(v.paired[m], m),
-                v.paired[m]["sd"],
+                _fmt_sd(v.paired[m]["sd"], m),
                 v.paired[m]["p_improvement"],
                 v.paired[m]["p_worse"],
                 reading(v.paired[m]["p_improvement"], v.paired[m]["p_worse"]),
