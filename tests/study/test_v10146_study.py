@@ -28,6 +28,8 @@ def test_v10146_study_runs_from_its_file(v10146_path, tmp_path):
     summary = json.loads(paths["summary"].read_text())
     assert summary["channels"] == {"95": "m1", "93": "m2"}
     assert summary["vehicle"]["v0_mps"] == pytest.approx(57.09 / 3.6, rel=1e-3)  # CLSSPD
+    assert summary["baseline_car"]["extensions"] == ["plastic_unloading"]
+    assert summary["baseline_car"]["loads"]["permanent_crush_m"]["q05"] > 0  # not elastic
     chest = summary["baseline_car"]["loads"]["chest_decel_peak_mps2"]
     assert 0 < chest["q05"] < chest["mean"] < chest["q95"]
     assert set(summary["changes"]) == {"strong_damping", "strong_stiffness", "speed_64kmh",
