@@ -164,7 +164,7 @@ def test_paired_improvement_sense():
 
 
 def test_a_study_with_both_sections_keeps_the_literal_keys(
-    tmp_path, make_pulse, write_quick_study, capsys
+    fake_calibration, tmp_path, make_pulse, write_quick_study, capsys
 ):
     import json
 
