@@ -9,21 +9,30 @@ import argparse
 import textwrap
 from pathlib import Path
 
+import numpy as np
+
 from bayescrash.cli import concealed, runner
 from bayescrash.cli.options import add_resume_option
 
 EPILOG = textwrap.dedent(
     """\
-    what it does (kind = "designs", e.g. damping, stiffness):
+    what it does (kind = "designs", e.g. damping, stiffness, v10146):
       1. loads the study's recording (default: the bundled reconstruction of NHTSA
-         test 15005, data/nhtsa-15005-reconstruction/recording.csv) and maps its
-         channels to the model masses m1 / m2;
-      2. for each design: calibrates k1, k2, c1, c2 under the design's prior (emcee,
-         with convergence checks), then pushes prior draws (the paper's Monte Carlo)
-         and posterior draws through the exact simulator to pulse metrics and
-         occupant loads (OLC, restrained-occupant chest peak and 3 ms clip);
-      3. writes report.html (self-contained), report.md, summary.json, CSV tables,
+         test 15005, data/nhtsa-15005-reconstruction/recording.csv; or an EV5 test
+         such as ../shared/nhtsa/v10146) and maps its channels to the masses m1 / m2;
+      2. baseline + changes ([changes]): calibrates the car once (default priors and
+         likelihood), then evaluates each design as a change of that calibrated car
+         (c1 x 3.76 +/- 10%, 64 km/h, +150 kg, ...) on common posterior and restraint
+         draws: paired differences of every load with P(improvement), and how much
+         of each load's spread comes from the car and how much from the restraint;
+      3. the seed paper's literal comparison ([designs]): for each design, calibrates
+         k1, k2, c1, c2 under the design's prior, then pushes prior draws (the
+         paper's Monte Carlo) and posterior draws to pulse metrics and occupant loads
+         (OLC, restrained-occupant chest peak and 3 ms clip);
+      4. writes report.html (self-contained), report.md, summary.json, CSV tables,
          posterior NetCDF files and PNG figures into reports/<study>/.
+    kind = "sweep" (damping_sweep, stiffness_sweep) calibrates once and sweeps one or
+    two design factors over a grid, each point on the same draws.
     kind = "paper" replays the seed paper's chain (Table 1, the 70-140 ms mean,
     Figure 4, the regression, Tables 2 and 3) with our numbers beside the paper's.
 
@@ -35,6 +44,9 @@ EPILOG = textwrap.dedent(
       python -m bayescrash.study damping --quick    a first look in under a minute
       python -m bayescrash.study stiffness --seed 3 --out /tmp/stiff
       python -m bayescrash.study paper              the paper's numbers side by side
+      python -m bayescrash.study damping_sweep      c1 (x c2) on a grid, calibrated car
+      python -m bayescrash.study v10146             the real Camry test as the baseline
+      python -m bayescrash.study v10146 --recording DIR   its EV5 folder elsewhere
       python -m bayescrash.study concealed [SET_DIR]  score the diagnosis on a concealed set
                                                     (default data/concealed)
       python -m bayescrash.study --study my.toml    any study file (see docs/studies.md)
@@ -57,7 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "name",
         nargs="?",
-        help="study name: a bundled study file (damping, stiffness, paper) or `concealed`",
+        help="study name: a bundled study file (damping, stiffness, damping_sweep, "
+        "stiffness_sweep, v10146, paper) or `concealed`",
     )
     p.add_argument(
         "set_dir",
@@ -67,6 +80,13 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"`concealed` only: the recordings to score ({concealed.DEFAULT_SET})",
     )
     p.add_argument("--study", type=Path, metavar="FILE", help="run this study file instead")
+    p.add_argument(
+        "--recording",
+        type=Path,
+        metavar="PATH",
+        help="use this recording instead of the study file's [recording] path "
+        "(same channel mapping), e.g. an EV5 folder elsewhere",
+    )
     p.add_argument("--out", type=Path, metavar="DIR", help="output folder (reports/<study>/)")
     p.add_argument("--seed", type=int, default=0, help="random seed; same seed, same report (0)")
     p.add_argument(
@@ -86,7 +106,12 @@ def _spec(args, parser):
         parser.error("give a study NAME or --study FILE, not both")
     if not args.study and not args.name:
         parser.error("which study? e.g. `python -m bayescrash.study damping` (see --help)")
-    return load_study(args.study if args.study else study_path(args.name))
+    spec = load_study(args.study if args.study else study_path(args.name))
+    if args.recording is not None:
+        from dataclasses import replace
+
+        spec = replace(spec, recording=args.recording.expanduser().resolve())
+    return spec
 
 
 def execute(args, parser) -> int:
@@ -131,8 +156,13 @@ def execute(args, parser) -> int:
 
 
 def _headline(result) -> str:
-    comp = result.comparison()
     lines = [f"{result.spec.title}{' (QUICK RUN)' if result.quick else ''}"]
+    if result.changes is not None:
+        lines += _changes_headline(result)
+    if not result.designs:
+        return "\n".join(lines)
+    comp = result.comparison()
+    lines.append("  the seed paper's literal comparison (its priors as designs):")
     for d in result.designs:
         s = d.spreads()["posterior"][result.spec.headline]
         flag = "" if d.posterior.converged else "  NOT CONVERGED"
@@ -140,6 +170,26 @@ def _headline(result) -> str:
                      f"[{s['q05']:.1f}, {s['q95']:.1f}]{flag}")  # fmt: skip
     lines += [f"  {h['statement']}" for h in comp["headline"]]
     return "\n".join(lines)
+
+
+def _changes_headline(result) -> list[str]:
+    from bayescrash.report.changes import reading
+
+    c, head = result.changes, result.spec.headline
+    g = 9.80665
+    s = c.baseline.metrics["chest_decel_peak_mps2"]
+    q05, q95 = (float(x) for x in np.nanquantile(s, [0.05, 0.95]))
+    flag = "" if c.posterior.converged else "  NOT CONVERGED"
+    lines = [f"  baseline car (calibrated once): chest peak {np.nanmean(s):.0f} m/s^2 "
+             f"({np.nanmean(s) / g:.1f} g), 90% [{q05:.0f}, {q95:.0f}]{flag}"]  # fmt: skip
+    if result.spec.sweep is not None:
+        return lines
+    for v in c.variants:
+        p = v.paired[head]
+        lines.append(f"  {v.name:<18} d{head} {p['mean']:+8.1f} [{p['q05']:+.1f}, "
+                     f"{p['q95']:+.1f}]  P(improvement) = {p['p_improvement']:.2f} "
+                     f"({reading(p['p_improvement'], p['p_worse'])})")  # fmt: skip
+    return lines
 
 
 def main(argv: list[str] | None = None) -> int:
