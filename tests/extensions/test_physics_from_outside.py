@@ -49,15 +49,50 @@ def test_registered_mechanism_joins_the_default_candidates(preload):
     assert registered_names() == (*BUILTIN_EXTENSIONS, preload)
 
 
-def test_diagnose_tries_and_names_the_new_mechanism(preload):
+def _preload_recording(preload):
     model = CrashModel(Vehicle(400.0, 1200.0, 15.6), [preload])
-    rec = synthetic_recording(
+    return synthetic_recording(
         model, np.r_[BASE, 6e5], np.random.default_rng(5), masses=("m2",),
         noise_fraction=0.03, n_samples=1500,
     )  # fmt: skip
-    # default candidates: every registered mechanism (first greedy step only, to stay
-    # quick), scored with the generator's own noise model (AR(1))
+
+
+class _Stop(Exception):
+    pass
+
+
+def test_diagnose_offers_the_new_mechanism_by_default(preload, monkeypatch):
+    """Without ``candidates`` the ranking receives every registered mechanism."""
+    import bayescrash.diagnosis.run as run
+
+    seen = {}
+
+    def capture(make_fit, candidates, *args, **kwargs):
+        seen["candidates"] = tuple(candidates)
+        raise _Stop
+
+    monkeypatch.setattr(run, "rank_mechanisms", capture)
+    with pytest.raises(_Stop):
+        diagnose(_preload_recording(preload), seed=1)
+    assert seen["candidates"] == registered_names() and preload in seen["candidates"]
+
+
+def test_diagnose_names_the_new_mechanism(preload):
+    """Against a built-in rival, scored with the generator's own noise model (AR(1))."""
     ar1 = LikelihoodConfig(noise="ar1")
-    d = diagnose(rec, seed=1, greedy=False, refine=False, config=ar1).to_json()
+    d = diagnose(
+        _preload_recording(preload), seed=1, greedy=False, refine=False, config=ar1,
+        candidates=(preload, "plastic_unloading"),
+    ).to_json()  # fmt: skip
+    assert {c["mechanism"] for c in d["candidates"]} == {preload, "plastic_unloading"}
+    assert d["verdict"] == preload
+
+
+@pytest.mark.slow
+def test_diagnose_tries_and_names_the_new_mechanism_among_all(preload):
+    """Every registered mechanism as candidate (first greedy step only)."""
+    ar1 = LikelihoodConfig(noise="ar1")
+    d = diagnose(_preload_recording(preload), seed=1, greedy=False, refine=False, config=ar1)
+    d = d.to_json()
     assert preload in {c["mechanism"] for c in d["candidates"]}
     assert d["verdict"] == preload

@@ -173,8 +173,9 @@ def test_velocity_needs_a_joint_noise_model():
 
 @pytest.mark.parametrize("corr_time_s", [0.0, 0.001])
 def test_precontact_estimate_recovers_the_filtered_noise_level(corr_time_s):
-    """White and correlated sensor noise: the estimate from 50 ms before contact
-    against the sd of the filtered noise measured on a 40 s record of the same process."""
+    """White and correlated sensor noise: the likelihood's estimate from 50 ms before
+    contact against the sd of the filtered noise measured on a 40 s record of the same
+    process."""
     rng = np.random.default_rng(0)
     rho = rho_from_corr_time(corr_time_s, 1e-4)
     truth = np.std(cfc_filter(ar1_noise(rng, 400_000, 2.0, rho), 1e-4, 60)[2000:-2000])
@@ -184,7 +185,8 @@ def test_precontact_estimate_recovers_the_filtered_noise_level(corr_time_s):
     for _ in range(40):
         values = ar1_noise(rng, grid.n_samples, 2.0, rho)
         obs = Observation("a", "m2", values, grid, (0.0, 0.15))
-        estimates.append(CrashLikelihood(model, [obs], LikelihoodConfig()).channels[0].sensor_sd)
+        lik = CrashLikelihood(model, [obs], LikelihoodConfig(velocity=False))  # acc is enough
+        estimates.append(lik.channels[0].sensor_sd)
         assert precontact_autocovariance(obs)[0] == pytest.approx(np.var(values[:500]))
     # mean over 40 records within 12% (one record: about 20% scatter)
     assert np.mean(estimates) == pytest.approx(truth, rel=0.12)
