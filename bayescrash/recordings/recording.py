@@ -315,9 +315,10 @@ class Recording:
     def channel(self, key: ChannelKey) -> Channel:
         """Return the channel ``key`` (accepts ``"93"``, ``"093"`` or ``93``).
 
-        ``"barrier"`` (:data:`BARRIER`) returns :meth:`barrier_force`.
+        ``"barrier"`` (:data:`BARRIER`) returns :meth:`barrier_force` unless a loaded
+        channel has that id (a CSV column ``force_n:barrier``).
         """
-        if str(key).strip().lower() == BARRIER:
+        if str(key).strip().lower() == BARRIER and BARRIER not in self.channels:
             return self.barrier_force()
         return self.channels[self.resolve_id(key)]
 

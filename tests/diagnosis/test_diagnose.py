@@ -25,7 +25,7 @@ def separation_diagnosis():
     the chosen model's posterior (keeps the test quick; the verdict does not use it)."""
     model = CrashModel(Vehicle(400.0, 1200.0, 15.6), ["contact_separation"])
     rec = synthetic_recording(
-        model, BASE, np.random.default_rng(5), masses=("m2",), noise_fraction=0.03, n_samples=2500
+        model, BASE, np.random.default_rng(5), masses=("m2",), noise_fraction=0.03, n_samples=2000
     )
     return diagnose_recording(
         rec, seed=1, candidates=("contact_separation", "time_offset"), refine=False

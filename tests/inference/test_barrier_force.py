@@ -159,3 +159,14 @@ def test_ev5_barrier_cells_are_read_and_summed(v10146_path, tmp_path):
     np.testing.assert_allclose(total.values, sum(force.values()), atol=3e-6)
     obs = observations_from_recording(rec, ["93:m2", "barrier"])
     assert obs[1].gain == pytest.approx(-1.0 / rec.metadata.test_mass_kg)
+
+
+def test_a_channel_named_barrier_is_the_barrier_force(tmp_path):
+    """A CSV recording's total-force column ``force_n:barrier`` is used as it is."""
+    f = _pulse()
+    chans = {"barrier": Channel("barrier", -f, GRID.t0_s, GRID.dt_s, quantity="force",
+                                si_units="N")}  # fmt: skip
+    rec = _recording(chans)
+    assert rec.channel("barrier") is rec.channels["barrier"]
+    (obs,) = observations_from_recording(rec, ["barrier"])
+    np.testing.assert_allclose(obs.values, -f / TOTAL)
