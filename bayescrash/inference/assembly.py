@@ -22,7 +22,7 @@ from bayescrash.inference.observations import (
 )
 from bayescrash.model.crash_model import CrashModel
 from bayescrash.model.vehicle import Vehicle
-from bayescrash.recordings import Recording, load_recording
+from bayescrash.recordings import BARRIER, Recording, load_recording
 from bayescrash.recordings.plausibility import check_once
 from bayescrash.recordings.recording import match_channel_id
 
@@ -41,13 +41,13 @@ def load_for_channels(
     here); None reads every channel.
     """
     keys = [parse_channel_spec(str(c))[0] for c in channels] if channels else None
-    if isinstance(recording, Recording):
-        rec = recording
-        ids = None
-        if keys is not None:
-            ids = [i for i in (match_channel_id(k, rec.channels) for k in keys) if i is not None]
-    else:
-        rec, ids = load_recording(recording, keys), None
+    rec = recording if isinstance(recording, Recording) else load_recording(recording, keys)
+    ids = None
+    if keys is not None and (isinstance(recording, Recording) or BARRIER in keys):
+        # the chosen channels only (``barrier`` loads every channel: check its cells)
+        ids = [i for i in (match_channel_id(k, rec.channels) for k in keys) if i is not None]
+        if BARRIER in keys and BARRIER not in rec.channels:
+            ids += [c.id for c in rec.barrier_cells()]
     check_once(rec, ids)  # plausibility warnings (errors under --strict)
     return rec
 

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from bayescrash.errors import InvalidParameterError, RecordingError, UnknownChannelError
+from bayescrash.inference.assembly import load_for_channels
 from bayescrash.inference.likelihood import CrashLikelihood, LikelihoodConfig
 from bayescrash.inference.observations import (
     observation_from_channel,
@@ -159,6 +160,8 @@ def test_ev5_barrier_cells_are_read_and_summed(v10146_path, tmp_path):
     np.testing.assert_allclose(total.values, sum(force.values()), atol=3e-6)
     obs = observations_from_recording(rec, ["93:m2", "barrier"])
     assert obs[1].gain == pytest.approx(-1.0 / rec.metadata.test_mass_kg)
+    # the assembly's path (plausibility checks of the chosen channel and the cells)
+    assert load_for_channels(folder, ["93:m2", "barrier"]).barrier_force() == total
 
 
 def test_a_channel_named_barrier_is_the_barrier_force(tmp_path):
