@@ -28,8 +28,13 @@ def _diagnose_one(args: tuple[str, int, bool]) -> dict:
 
     warnings.simplefilter("ignore")
     start = time.perf_counter()
-    result = diagnose_recording(path, seed=seed, greedy=full, refine=full)
-    summary = to_jsonable(result.to_json())
+    try:
+        result = diagnose_recording(path, seed=seed, greedy=full, refine=full)
+    except Exception as exc:  # one failed recording is scored as a miss; the rest go on
+        summary = {"verdict": "error", "mechanisms": [], "candidates": [],
+                   "error": f"{type(exc).__name__}: {exc}"}  # fmt: skip
+    else:
+        summary = to_jsonable(result.to_json())
     summary["wall_s"] = time.perf_counter() - start
     return {"name": Path(path).stem, "summary": summary}
 
@@ -51,13 +56,14 @@ def score(results: list[dict], data_dir: Path) -> dict:
     """Confusion matrix, accuracy, false alarms and parameter coverage against truth files.
 
     Recordings with at most one true mechanism enter the confusion matrix and the top-1
-    accuracy (``none`` cases included, as the landed figures always were;
+    accuracy (``none`` cases included, as the landed figures always were; a diagnosis
+    that failed counts as a miss and is listed under ``errors``;
     ``top1_single_mechanism`` leaves them out). Recordings with two or more are scored
     apart: ``both_found`` when every true mechanism is among the diagnosis's
     ``mechanisms``, ``any_found`` when at least one is.
     """
     confusion = {t: dict.fromkeys(LABELS, 0) for t in LABELS}
-    rows, multi, covered, n_params = [], [], 0, 0
+    rows, multi, errors, covered, n_params = [], [], [], 0, 0
     for res in results:
         truth = json.loads((data_dir / f"{res['name']}.truth.json").read_text())
         mechs = true_mechanisms(truth)
@@ -77,7 +83,10 @@ def score(results: list[dict], data_dir: Path) -> dict:
             )
             continue
         true_mech = mechs[0] if mechs else "none"
-        confusion[true_mech][verdict] += 1
+        if verdict == "error":
+            errors.append({"name": res["name"], "truth": true_mech, "error": summary["error"]})
+        else:
+            confusion[true_mech][verdict] += 1
         row = {
             "name": res["name"],
             "truth": true_mech,
@@ -118,6 +127,7 @@ def score(results: list[dict], data_dir: Path) -> dict:
         "both_found": sum(r["both_found"] for r in multi),
         "any_found": sum(r["any_found"] for r in multi),
         "multi_rows": multi,
+        "errors": errors,
     }
 
 

@@ -619,12 +619,26 @@ def sensor_covariance(operator: np.ndarray, autocov: np.ndarray) -> np.ndarray:
     Returns
     -------
     ndarray, shape (m, m)
+        Symmetric positive semi-definite.
+
+    Notes
+    -----
+    An autocovariance estimated from a short record and cut off at lag L need not be
+    positive definite (50 ms of broadband noise, cut at 6 ms, gave ``A^T R A`` an
+    eigenvalue of -0.6 against a largest of 9.8 (m/s^2)^2, and every parameter set a
+    log density of -inf). The result is therefore the nearest positive semi-definite
+    matrix in the Frobenius norm: negative eigenvalues set to zero.
     """
     from scipy.signal import fftconvolve
 
     kernel = np.concatenate([autocov[:0:-1], autocov])[:, None]
     ra = fftconvolve(operator, kernel, mode="same", axes=0)
-    return operator.T @ ra
+    cov = operator.T @ ra
+    cov = 0.5 * (cov + cov.T)
+    w, v = np.linalg.eigh(cov)
+    if w.min() >= 0:
+        return cov
+    return (v * np.maximum(w, 0.0)) @ v.T
 
 
 class LogPosterior:

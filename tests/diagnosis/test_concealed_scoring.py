@@ -81,3 +81,24 @@ def test_report_answer_mentions_the_two_mechanism_cases(set_dir):
     text = answer(score(results, set_dir))
     assert "Of 1 recordings with two concealed mechanisms, both are named in 0" in text
     assert "at least one in 1." in text
+
+
+def test_a_failed_diagnosis_is_a_listed_miss(set_dir, monkeypatch):
+    """A recording whose diagnosis raises is scored as wrong, named under ``errors``,
+    and the runner goes on to the next recording."""
+    import bayescrash.diagnosis.concealed as concealed
+    import bayescrash.diagnosis.run as run
+
+    def broken(path, **kwargs):
+        raise RuntimeError("no finite start")
+
+    monkeypatch.setattr(run, "diagnose_recording", broken)
+    failed = concealed._diagnose_one((str(set_dir / "ts_cs.csv"), 0, False))
+    assert failed["summary"]["verdict"] == "error"
+    ok = {"name": "old_pu", "summary": _summary("plastic_unloading", ["plastic_unloading"])}
+    s = score([ok, failed], set_dir)
+    assert s["n_recordings"] == 2 and s["top1_accuracy"] == 0.5
+    assert s["errors"] == [
+        {"name": "ts_cs", "truth": "contact_separation", "error": "RuntimeError: no finite start"}
+    ]
+    assert sum(sum(row.values()) for row in s["confusion"].values()) == 1

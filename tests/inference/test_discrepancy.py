@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.linalg
 import scipy.stats
 
 from bayescrash.errors import InvalidParameterError
@@ -268,3 +269,25 @@ def test_velocity_terms_enter_the_likelihood(gp_likelihood):
     wrong = theta.copy()
     wrong[0] *= 0.5
     assert lik.loglike(wrong[None, :])[0] < lik.loglike(theta[None, :])[0] - 100
+
+
+def test_sensor_covariance_of_an_indefinite_autocovariance_is_the_nearest_psd():
+    """A truncated autocovariance that is not positive definite (here r = [1, -0.9, 0.5],
+    whose spectrum 1 - 1.8 cos w + cos 2w is -0.4 at cos w = 0.45) gives a covariance
+    with no negative eigenvalue, equal to the eigenvalue-clipped A^T R A."""
+    from bayescrash.inference.likelihood import sensor_covariance
+
+    r = np.array([1.0, -0.9, 0.5])
+    n = 40
+    toeplitz = scipy.linalg.toeplitz(np.r_[r, np.zeros(n - r.size)])
+    assert np.linalg.eigvalsh(toeplitz).min() < -0.1  # the raw covariance is indefinite
+    op = np.eye(n)[:, 5:35]
+    exact = op.T @ toeplitz @ op
+    w, v = np.linalg.eigh(exact)
+    clipped = (v * np.maximum(w, 0)) @ v.T
+    got = sensor_covariance(op, r)
+    assert np.linalg.eigvalsh(got).min() > -1e-12
+    np.testing.assert_allclose(got, clipped, atol=1e-12)
+    # a positive-definite autocovariance passes through unchanged
+    white = np.array([2.0])
+    np.testing.assert_allclose(sensor_covariance(op, white), 2.0 * np.eye(30), atol=1e-12)
