@@ -624,7 +624,7 @@ def sensor_covariance(operator: np.ndarray, autocov: np.ndarray) -> np.ndarray:
     Notes
     -----
     An autocovariance estimated from a short record and cut off at lag L need not be
-    positive definite (50 ms of broadband noise, cut at 6 ms, gave ``A^T R A`` an
+    positive definite (30 ms of broadband noise, cut at 6 ms, gave ``A^T R A`` an
     eigenvalue of -0.6 against a largest of 9.8 (m/s^2)^2, and every parameter set a
     log density of -inf). The result is therefore the nearest positive semi-definite
     matrix in the Frobenius norm: negative eigenvalues set to zero.
