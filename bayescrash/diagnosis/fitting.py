@@ -87,13 +87,28 @@ def _gradient(f, u: np.ndarray) -> np.ndarray:
         return (vals[:n] - vals[n:]) / (2 * _FD_STEP)
 
 
-def find_mode(log_post: LogPosterior, u0: np.ndarray) -> np.ndarray:
-    """Posterior mode in unconstrained space, by L-BFGS-B from ``u0`` (n_dim,)."""
+#: Half-width (unconstrained units) of the box each round of :func:`find_mode` searches.
+MODE_BOX = 2.0
+#: Most rounds of :func:`find_mode` (each re-centres the box on the previous round's end).
+MODE_ROUNDS = 6
+
+
+def find_mode(
+    log_post: LogPosterior, u0: np.ndarray, box: float = MODE_BOX, rounds: int = MODE_ROUNDS
+) -> np.ndarray:
+    """Posterior mode in unconstrained space, by L-BFGS-B from ``u0`` (n_dim,).
+
+    Each round searches a box of half-width ``box`` around its start (inside the
+    parameters' bounds); a round that ends on a face of its box is continued from
+    there, up to ``rounds`` rounds. Without the box the first line search of a badly
+    scaled start (thousands of log-likelihood units, e.g. a new parameter at its prior
+    median) jumps to the corners of the bounds, where the integrator needs 100-400
+    internal steps per output step and 88% of the screening's work was spent.
+    """
     lo, hi = log_post.space.unconstrained_bounds()
     span = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
     lo_in = np.where(np.isfinite(lo), lo + 1e-6 * span, -np.inf)
     hi_in = np.where(np.isfinite(hi), hi - 1e-6 * span, np.inf)
-    bounds = scipy.optimize.Bounds(lo_in, hi_in)
     u0 = np.clip(u0, lo_in, hi_in)
 
     def neg(u):
@@ -104,10 +119,26 @@ def find_mode(log_post: LogPosterior, u0: np.ndarray) -> np.ndarray:
         g = _gradient(log_post, np.clip(u, lo_in + _FD_STEP, hi_in - _FD_STEP))
         return np.where(np.isfinite(g), -g, 0.0)
 
-    sol = scipy.optimize.minimize(
-        neg, u0, jac=neg_grad, method="L-BFGS-B", bounds=bounds, options={"maxiter": 200}
-    )
-    return sol.x if neg(sol.x) <= neg(u0) else u0
+    best, best_val = u0, neg(u0)
+    for _ in range(rounds):
+        b_lo, b_hi = np.maximum(lo_in, best - box), np.minimum(hi_in, best + box)
+        sol = scipy.optimize.minimize(
+            neg,
+            best,
+            jac=neg_grad,
+            method="L-BFGS-B",
+            bounds=scipy.optimize.Bounds(b_lo, b_hi),
+            options={"maxiter": 200},
+        )
+        value = neg(sol.x)
+        if not value < best_val:
+            break
+        best, best_val = sol.x, value
+        tol = 1e-6 * box
+        on_face = ((best - b_lo < tol) & (b_lo > lo_in)) | ((b_hi - best < tol) & (b_hi < hi_in))
+        if not on_face.any():
+            break
+    return best
 
 
 def fit_map(
