@@ -291,3 +291,34 @@ def test_sensor_covariance_of_an_indefinite_autocovariance_is_the_nearest_psd():
     # a positive-definite autocovariance passes through unchanged
     white = np.array([2.0])
     np.testing.assert_allclose(sensor_covariance(op, white), 2.0 * np.eye(30), atol=1e-12)
+
+
+def test_compiled_terms_equal_the_numpy_covariance_to_rounding():
+    """The lag-table kernel builds the same covariance as GPDiscrepancy.covariance.
+
+    TA and TV are different grids (4 and 5 ms), so acceleration-velocity lags are not
+    multiples of one step: every kind of lag is exercised.
+    """
+    gp = get_noise_model("gp").bind(LAYOUT)
+    rng = np.random.default_rng(11)
+    m = TA.size + TV.size
+    params = {"disc_sd": rng.uniform(0.05, 2.0, 6), "disc_time": rng.uniform(0.002, 0.02, 6)}
+    resid = rng.standard_normal((6, m)) * 0.5
+    terms = gp.pointwise(resid, params)
+    covs = gp.covariance(m, params)
+    for i in range(6):
+        chol = np.linalg.cholesky(covs[i])
+        z = scipy.linalg.solve_triangular(chol, resid[i], lower=True)
+        ref = -0.5 * z**2 - np.log(np.diag(chol)) - 0.5 * np.log(2 * np.pi)
+        np.testing.assert_allclose(terms[i], ref, rtol=1e-9, atol=1e-9)
+
+
+def test_lag_table_maps_every_pair_to_its_lag():
+    from bayescrash.inference.noise._gp_kernel import lag_table
+
+    times = np.r_[TA, TV]
+    taus, lag = lag_table(times)
+    i, j = np.tril_indices(times.size)
+    np.testing.assert_allclose(taus[lag[i, j]], times[i] - times[j], atol=1e-12)
+    uniform = np.r_[np.arange(50) * 1e-3, np.arange(50) * 1e-3]
+    assert lag_table(uniform)[0].size <= 2 * 50  # about 2 m lags, not m^2 / 2 pairs

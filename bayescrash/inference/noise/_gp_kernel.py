@@ -30,8 +30,40 @@ def _kern(ti, ai, tj, aj, ell):
     return (1.0 + u + u * u / 3.0) * e
 
 
-@numba.njit(cache=True)
-def gp_terms(resid, times, is_acc, t_ref, base, amp, ell, jitter):
+#: Resolution (s) at which two sample-time differences count as the same lag.
+LAG_RESOLUTION_S = 1e-12
+
+# reassociation lets numba vectorise the Cholesky's dot products (about 2x); NaN and
+# infinity semantics are kept (no "nnan"/"ninf"), the positive-definiteness test needs them
+_FAST = {"reassoc", "contract", "nsz", "arcp"}
+
+
+def lag_table(times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distinct signed lags ``t_i - t_j`` (j <= i) and each pair's index into them.
+
+    Parameters
+    ----------
+    times : ndarray, shape (m,)
+
+    Returns
+    -------
+    taus : ndarray, shape (n_lags,)
+        One representative lag (s) per distinct value (to :data:`LAG_RESOLUTION_S`).
+    lag : ndarray of int64, shape (m, m)
+        ``taus[lag[i, j]]`` is ``t_i - t_j`` for ``j <= i`` (upper triangle unused).
+    """
+    t = np.asarray(times, dtype=float)
+    tau = t[:, None] - t[None, :]
+    key = np.round(tau / LAG_RESOLUTION_S).astype(np.int64)
+    lower = np.tril(np.ones(tau.shape, dtype=bool))
+    _, first, inverse = np.unique(key[lower], return_index=True, return_inverse=True)
+    lag = np.zeros(tau.shape, dtype=np.int64)
+    lag[lower] = inverse
+    return np.ascontiguousarray(tau[lower][first]), lag
+
+
+@numba.njit(cache=True, fastmath=_FAST)
+def gp_terms(resid, times, is_acc, t_ref, base, amp, ell, jitter, taus, lag):
     """Sequential conditional log densities of the ``gp`` model.
 
     Parameters
@@ -48,6 +80,9 @@ def gp_terms(resid, times, is_acc, t_ref, base, amp, ell, jitter):
         Discrepancy amplitude (m/s) and time scale (s).
     jitter : float
         Relative diagonal jitter.
+    taus, lag : ndarray
+        :func:`lag_table` of ``times``: the kernel is evaluated once per distinct lag
+        (about 2 m of them on a uniform grid instead of m^2 / 2 pairs).
 
     Returns
     -------
@@ -55,19 +90,33 @@ def gp_terms(resid, times, is_acc, t_ref, base, amp, ell, jitter):
         ``log p(r_i | r_<i)``; NaN rows where the covariance is not positive definite.
     """
     n_sets, m = resid.shape
+    n_lag = taus.shape[0]
     out = np.empty((n_sets, m))
     cov = np.empty((m, m))
     g = np.empty(m)
     z = np.empty(m)
+    k_aa = np.empty(n_lag)
+    k_av = np.empty(n_lag)
+    k_va = np.empty(n_lag)
+    k_vv = np.empty(n_lag)
     for s in range(n_sets):
         a2 = amp[s] * amp[s]
         el = ell[s]
         for i in range(m):
             g[i] = _kern(times[i], is_acc[i], t_ref, False, el)
+        for q in range(n_lag):
+            k_aa[q] = _kern(taus[q], True, 0.0, True, el)
+            k_av[q] = _kern(taus[q], True, 0.0, False, el)
+            k_va[q] = _kern(taus[q], False, 0.0, True, el)
+            k_vv[q] = _kern(taus[q], False, 0.0, False, el)
         for i in range(m):
             for j in range(i + 1):
-                k = _kern(times[i], is_acc[i], times[j], is_acc[j], el) - g[i] * g[j]
-                cov[i, j] = a2 * k + base[i, j]
+                q = lag[i, j]
+                if is_acc[i]:
+                    k = k_aa[q] if is_acc[j] else k_av[q]
+                else:
+                    k = k_va[q] if is_acc[j] else k_vv[q]
+                cov[i, j] = a2 * (k - g[i] * g[j]) + base[i, j]
             cov[i, i] += jitter * (1.0 + cov[i, i])
         ok = True
         # in-place Cholesky (lower triangle)

@@ -14,7 +14,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from bayescrash.errors import InvalidParameterError
-from bayescrash.inference.noise._gp_kernel import gp_terms
+from bayescrash.inference.noise._gp_kernel import gp_terms, lag_table
 from bayescrash.inference.noise.base import (
     LOG_SQRT_2PI,
     ChannelLayout,
@@ -183,13 +183,17 @@ class GPDiscrepancy(NoiseModel):
         )
         times = np.concatenate([ta, tv])
         is_acc = np.arange(times.size) < ta.size
-        base = self._base_cache(resid.shape[1])
-        return gp_terms(resid, times, is_acc, self._layout().t_ref, base, amp, ell, _JITTER)
+        base, taus, lag = self._fixed_parts(resid.shape[1])
+        t_ref = self._layout().t_ref
+        return gp_terms(resid, times, is_acc, t_ref, base, amp, ell, _JITTER, taus, lag)
 
-    def _base_cache(self, m: int) -> np.ndarray:
-        cache = self.__dict__.setdefault("_base", {})
+    def _fixed_parts(self, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Base covariance and lag table of a length-``m`` residual (cached)."""
+        cache = self.__dict__.setdefault("_fixed", {})
         if m not in cache:
-            cache[m] = np.ascontiguousarray(self.base_covariance(m))
+            ta, tv = self._sizes(m)
+            taus, lag = lag_table(np.concatenate([ta, tv]))
+            cache[m] = (np.ascontiguousarray(self.base_covariance(m)), taus, lag)
         return cache[m]
 
     def loo_units(self, resid, params):
