@@ -1,30 +1,45 @@
-"""Benchmark: one full diagnosis (baseline + seven candidates + greedy second step).
+"""Benchmark: diagnosis wall time, one recording or the median over a set.
 
-Runs ``diagnose_recording`` on a bundled concealed-effect recording and prints the
-wall time of each stage and in total, against the target of 3 minutes on this
-2-core machine. The reference is the same pipeline's own work count: how many
-candidate fits were screened and how many were sampled.
+Runs ``diagnose_recording`` (baseline + seven candidates + greedy second step + the
+final model's longer run) on each recording in turn, in one process, and prints the wall time of each stage, then the median over the recordings against the
+targets: under 3 minutes per diagnosis (issue 11) and a median under 30 s on the
+truth-simulator sets (issue 15). The reference is the pipeline's own work count (fits
+screened, MCMC runs). Kernels come from the on-disk cache (docs/solvers.md); run it
+once first on a new machine, or pass --cold to clear the cache and time compilation.
 
-Usage: python benchmarks/bench_diagnosis.py [RECORDING]
+Usage: python benchmarks/bench_diagnosis.py [RECORDING_OR_FOLDER ...] [--n N]
+(default: the first 5 recordings of data/truth/concealed, seed 0)
 """
 
 from __future__ import annotations
 
+import argparse
 import itertools
-import sys
+import os
+import shutil
+import statistics
 import time
 import warnings
 from pathlib import Path
 
 from results_io import write_result
 
-from bayescrash.diagnosis.run import diagnose_recording
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT = ROOT / "data" / "truth" / "concealed"
 
-DEFAULT = Path(__file__).resolve().parents[1] / "data" / "concealed" / "concealed_000.csv"
+
+def recordings(paths: list[Path], n: int) -> list[Path]:
+    """The recordings named, folders expanded to their first ``n`` CSV files."""
+    out: list[Path] = []
+    for p in paths:
+        out.extend(sorted(p.glob("*.csv"))[:n] if p.is_dir() else [p])
+    return out
 
 
-def main() -> None:
-    path = Path(sys.argv[1]) if len(sys.argv) > 1 else DEFAULT
+def one(path: Path) -> dict:
+    """Diagnose one recording; per-stage wall times."""
+    from bayescrash.diagnosis.run import diagnose_recording
+
     stamps: list[tuple[float, str]] = []
     start = time.perf_counter()
 
@@ -36,8 +51,7 @@ def main() -> None:
         result = diagnose_recording(path, seed=0, progress=progress)
     total = time.perf_counter() - start
     stamps.append((total, "done"))
-    for (t0, msg), (t1, _) in itertools.pairwise(stamps):
-        print(f"{t1 - t0:7.1f} s  {msg}")
+    stages = [(msg, t1 - t0) for (t0, msg), (t1, _) in itertools.pairwise(stamps)]
     ranking = result.ranking
     n_sampled = (
         1
@@ -45,16 +59,61 @@ def main() -> None:
         + (len(ranking.comparisons) > 1)
         + (ranking.final is not ranking.baseline)
     )
-    print(f"recording: {path.name}; verdict: {result.verdict}; mechanisms: {ranking.mechanisms}")
-    print(f"fits screened: {len(ranking.screened)} first step (+ greedy); MCMC runs: {n_sampled}")
-    print(f"total wall time: {total:.1f} s (target < 180 s): {'MET' if total < 180 else 'NOT MET'}")
+    return {
+        "recording": path.name,
+        "wall_s": total,
+        "verdict": result.verdict,
+        "mechanisms": list(ranking.mechanisms),
+        "mcmc_runs": n_sampled,
+        "baseline_steps": int(ranking.baseline.chain.n_steps),
+        "baseline_stopped_by": ranking.baseline.chain.stopped_by,
+        "stages": stages,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("paths", nargs="*", type=Path, default=[DEFAULT])
+    parser.add_argument("--n", type=int, default=5, help="recordings per folder (default 5)")
+    parser.add_argument("--cold", action="store_true", help="clear the kernel cache first")
+    args = parser.parse_args()
+    if args.cold:
+        from bayescrash.model.solvers.kernel_cache import cache_dir
+
+        shutil.rmtree(cache_dir(), ignore_errors=True)
+    load = os.getloadavg()[0]
+    runs = []
+    for path in recordings(args.paths, args.n):
+        r = one(path)
+        runs.append(r)
+        for msg, dt in r["stages"]:
+            print(f"  {dt:7.1f} s  {msg}")
+        print(
+            f"{r['recording']}: {r['wall_s']:.1f} s, verdict {r['verdict']}, "
+            f"{r['mcmc_runs']} MCMC runs, baseline {r['baseline_steps']} steps "
+            f"({r['baseline_stopped_by']})",
+            flush=True,
+        )
+    walls = [r["wall_s"] for r in runs]
+    median = statistics.median(walls)
+    print(
+        f"median {median:.1f} s over {len(runs)} (min {min(walls):.1f}, max {max(walls):.1f}); "
+        f"targets: < 30 s median {'MET' if median < 30 else 'NOT MET'}, "
+        f"< 180 s each {'MET' if max(walls) < 180 else 'NOT MET'}"
+    )
+    names = ", ".join(sorted({p.name for p in args.paths}))
     write_result(
         "diagnosis",
-        "`bench_diagnosis.py`: one diagnosis (baseline + 7 candidates + greedy second step), "
-        f"{path.stem}",
-        f"{total:.0f} s",
-        target="< 180 s",
-        measured={"wall_s": total, "verdict": result.verdict, "mcmc_runs": n_sampled},
+        f"`bench_diagnosis.py`: median of {len(runs)} diagnoses ({names}; baseline + 7 "
+        "candidates + greedy step + final run)",
+        f"{median:.0f} s",
+        target="< 30 s median, < 180 s each",
+        measured={
+            "median_s": median,
+            "runs": runs,
+            "cold_cache": args.cold,
+            "load_average_at_start": load,
+        },
     )
 
 
