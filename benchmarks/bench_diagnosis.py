@@ -1,8 +1,9 @@
 """Benchmark: diagnosis wall time, one recording or the median over a set.
 
 Runs ``diagnose_recording`` (baseline + seven candidates + greedy second step + the
-final model's longer run) on each recording in turn, in one process, and prints the wall time of each stage, then the median over the recordings against the
-targets: under 3 minutes per diagnosis (issue 11) and a median under 30 s on the
+final model's longer run) on each recording in turn, in one process, and prints the
+wall time of each stage, then the median over the recordings against the targets:
+under 3 minutes per diagnosis (issue 11) and a median under 30 s on the
 truth-simulator sets (issue 15). The reference is the pipeline's own work count (fits
 screened, MCMC runs). Kernels come from the on-disk cache (docs/solvers.md); run it
 once first on a new machine, or pass --cold to clear the cache and time compilation.
