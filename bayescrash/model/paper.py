@@ -266,8 +266,7 @@ def state_matrices(theta: np.ndarray, m1: float | np.ndarray, m2: float | np.nda
     ndarray, shape (n_sets, 4, 4)
     """
     k1, k2, c1, c2 = np.asarray(theta, dtype=float).T
-    m1 = np.broadcast_to(np.asarray(m1, dtype=float), k1.shape)
-    m2 = np.broadcast_to(np.asarray(m2, dtype=float), k1.shape)
+    m1, m2 = np.asarray(m1, dtype=float), np.asarray(m2, dtype=float)  # broadcast below
     a = np.zeros((k1.size, 4, 4))
     a[:, 0, 2] = 1.0
     a[:, 1, 3] = 1.0

@@ -294,10 +294,11 @@ def test_sensor_covariance_of_an_indefinite_autocovariance_is_the_nearest_psd():
 
 
 def test_compiled_terms_equal_the_numpy_covariance_to_rounding():
-    """The lag-table kernel builds the same covariance as GPDiscrepancy.covariance.
+    """The compiled kernel (lag table, in-place Cholesky) equals the numpy reference.
 
-    TA and TV are different grids (4 and 5 ms), so acceleration-velocity lags are not
-    multiples of one step: every kind of lag is exercised.
+    The reference is matern52_blocks (numpy, no lag table) plus the base covariance and
+    jitter. TA and TV are different grids (4 and 5 ms), so acceleration-velocity lags
+    are not multiples of one step: every kind of lag is exercised.
     """
     gp = get_noise_model("gp").bind(LAYOUT)
     rng = np.random.default_rng(11)
@@ -305,12 +306,16 @@ def test_compiled_terms_equal_the_numpy_covariance_to_rounding():
     params = {"disc_sd": rng.uniform(0.05, 2.0, 6), "disc_time": rng.uniform(0.002, 0.02, 6)}
     resid = rng.standard_normal((6, m)) * 0.5
     terms = gp.pointwise(resid, params)
-    covs = gp.covariance(m, params)
+    compiled = gp.covariance(m, params)
+    blocks = matern52_blocks(TA, TV, 0.0, params["disc_time"])
     for i in range(6):
-        chol = np.linalg.cholesky(covs[i])
+        ref = params["disc_sd"][i] ** 2 * blocks[i] + gp.base_covariance(m)
+        ref[np.diag_indices(m)] += 1e-9 * (1.0 + np.diag(ref))
+        np.testing.assert_allclose(compiled[i], ref, rtol=1e-10, atol=1e-12 * np.abs(ref).max())
+        chol = np.linalg.cholesky(ref)
         z = scipy.linalg.solve_triangular(chol, resid[i], lower=True)
-        ref = -0.5 * z**2 - np.log(np.diag(chol)) - 0.5 * np.log(2 * np.pi)
-        np.testing.assert_allclose(terms[i], ref, rtol=1e-9, atol=1e-9)
+        expect = -0.5 * z**2 - np.log(np.diag(chol)) - 0.5 * np.log(2 * np.pi)
+        np.testing.assert_allclose(terms[i], expect, rtol=1e-9, atol=1e-9)
 
 
 def test_lag_table_maps_every_pair_to_its_lag():

@@ -1,6 +1,6 @@
 """Compiled log density of the ``gp`` noise model: covariance, Cholesky and solve in one pass.
 
-The numpy reference is :meth:`bayescrash.inference.noise.discrepancy.GPDiscrepancy.covariance`;
+The numpy reference is :func:`bayescrash.inference.noise.discrepancy.matern52_blocks`;
 tests check the two agree. See docs/calibration.md#sensor-noise-and-model-discrepancy.
 """
 
@@ -62,6 +62,44 @@ def lag_table(times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.ascontiguousarray(tau[lower][first]), lag
 
 
+@numba.njit(cache=True, inline="always", fastmath=_FAST)
+def _fill_lower(cov, times, is_acc, t_ref, base, a2, el, jitter, taus, lag, g, kt):
+    """Lower triangle of one set's covariance into ``cov`` (m, m); ``g``, ``kt`` scratch."""
+    m = times.shape[0]
+    for i in range(m):
+        g[i] = _kern(times[i], is_acc[i], t_ref, False, el)
+    for q in range(taus.shape[0]):
+        kt[0, q] = _kern(taus[q], True, 0.0, True, el)
+        kt[1, q] = _kern(taus[q], True, 0.0, False, el)
+        kt[2, q] = _kern(taus[q], False, 0.0, True, el)
+        kt[3, q] = _kern(taus[q], False, 0.0, False, el)
+    for i in range(m):
+        row = 0 if is_acc[i] else 2
+        for j in range(i + 1):
+            k = kt[row + (0 if is_acc[j] else 1), lag[i, j]]
+            cov[i, j] = a2 * (k - g[i] * g[j]) + base[i, j]
+        cov[i, i] += jitter * (1.0 + cov[i, i])
+
+
+@numba.njit(cache=True, fastmath=_FAST)
+def gp_covariance(times, is_acc, t_ref, base, amp, ell, jitter, taus, lag):
+    """Full covariances of the ``gp`` model, shape (n_sets, m, m) (arguments as gp_terms)."""
+    m = times.shape[0]
+    n_sets = amp.shape[0]
+    out = np.empty((n_sets, m, m))
+    g = np.empty(m)
+    kt = np.empty((4, taus.shape[0]))
+    for s in range(n_sets):
+        cov = out[s]
+        _fill_lower(
+            cov, times, is_acc, t_ref, base, amp[s] * amp[s], ell[s], jitter, taus, lag, g, kt
+        )
+        for i in range(m):
+            for j in range(i):
+                cov[j, i] = cov[i, j]
+    return out
+
+
 @numba.njit(cache=True, fastmath=_FAST)
 def gp_terms(resid, times, is_acc, t_ref, base, amp, ell, jitter, taus, lag):
     """Sequential conditional log densities of the ``gp`` model.
@@ -90,34 +128,15 @@ def gp_terms(resid, times, is_acc, t_ref, base, amp, ell, jitter, taus, lag):
         ``log p(r_i | r_<i)``; NaN rows where the covariance is not positive definite.
     """
     n_sets, m = resid.shape
-    n_lag = taus.shape[0]
     out = np.empty((n_sets, m))
     cov = np.empty((m, m))
     g = np.empty(m)
     z = np.empty(m)
-    k_aa = np.empty(n_lag)
-    k_av = np.empty(n_lag)
-    k_va = np.empty(n_lag)
-    k_vv = np.empty(n_lag)
+    kt = np.empty((4, taus.shape[0]))
     for s in range(n_sets):
-        a2 = amp[s] * amp[s]
-        el = ell[s]
-        for i in range(m):
-            g[i] = _kern(times[i], is_acc[i], t_ref, False, el)
-        for q in range(n_lag):
-            k_aa[q] = _kern(taus[q], True, 0.0, True, el)
-            k_av[q] = _kern(taus[q], True, 0.0, False, el)
-            k_va[q] = _kern(taus[q], False, 0.0, True, el)
-            k_vv[q] = _kern(taus[q], False, 0.0, False, el)
-        for i in range(m):
-            for j in range(i + 1):
-                q = lag[i, j]
-                if is_acc[i]:
-                    k = k_aa[q] if is_acc[j] else k_av[q]
-                else:
-                    k = k_va[q] if is_acc[j] else k_vv[q]
-                cov[i, j] = a2 * (k - g[i] * g[j]) + base[i, j]
-            cov[i, i] += jitter * (1.0 + cov[i, i])
+        _fill_lower(
+            cov, times, is_acc, t_ref, base, amp[s] * amp[s], ell[s], jitter, taus, lag, g, kt
+        )
         ok = True
         # in-place Cholesky (lower triangle)
         for j in range(m):

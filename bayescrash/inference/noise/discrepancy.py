@@ -14,7 +14,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from bayescrash.errors import InvalidParameterError
-from bayescrash.inference.noise._gp_kernel import gp_terms, lag_table
+from bayescrash.inference.noise._gp_kernel import gp_covariance, gp_terms, lag_table
 from bayescrash.inference.noise.base import (
     LOG_SQRT_2PI,
     ChannelLayout,
@@ -48,7 +48,8 @@ def matern52_blocks(ta: np.ndarray, tv: np.ndarray, t_ref: float, length: np.nda
     """Unit-amplitude covariance of ``[delta_a(ta); delta_v(tv)]`` given ``delta_v(t_ref) = 0``.
 
     ``delta_v`` is a Matern-5/2 process with variance 1 and time scale ``length``;
-    ``delta_a`` is its derivative.
+    ``delta_a`` is its derivative. The numpy reference of the compiled kernel
+    (:mod:`bayescrash.inference.noise._gp_kernel`), which tests check against it.
 
     Parameters
     ----------
@@ -165,12 +166,12 @@ class GPDiscrepancy(NoiseModel):
         amp = np.atleast_1d(np.asarray(params["disc_sd"], dtype=float))
         ell = np.atleast_1d(np.asarray(params["disc_time"], dtype=float))
         n = max(amp.size, ell.size)
-        amp, ell = (np.broadcast_to(x, (n,)) for x in (amp, ell))
-        cov = amp[:, None, None] ** 2 * matern52_blocks(ta, tv, self._layout().t_ref, ell)
-        cov += self.base_covariance(m)[None]
-        idx = np.arange(m)
-        cov[:, idx, idx] += _JITTER * (1.0 + cov[:, idx, idx])
-        return cov
+        amp, ell = (np.ascontiguousarray(np.broadcast_to(x, (n,))) for x in (amp, ell))
+        times = np.concatenate([ta, tv])
+        is_acc = np.arange(m) < ta.size
+        base, taus, lag = self._fixed_parts(m)
+        t_ref = self._layout().t_ref
+        return gp_covariance(times, is_acc, t_ref, base, amp, ell, _JITTER, taus, lag)
 
     def pointwise(self, resid, params):
         """Sequential conditionals ``log p(r_i | r_<i)`` (they sum to the joint)."""
@@ -201,12 +202,9 @@ class GPDiscrepancy(NoiseModel):
         resid = np.atleast_2d(resid)
         m = resid.shape[1]
         blocks = self.unit_blocks(m)
-        cov = self.covariance(m, params)
-        chol = np.linalg.cholesky(cov)
-        eye = np.broadcast_to(np.eye(m), cov.shape)
-        linv = _forward_solve_matrix(chol, eye)
-        prec = np.einsum("skm,skn->smn", linv, linv)
-        pr = np.einsum("smn,sn->sm", prec, resid)
+        prec = np.linalg.inv(self.covariance(m, params))  # batched LAPACK
+        prec = 0.5 * (prec + np.swapaxes(prec, 1, 2))
+        pr = np.matmul(prec, resid[:, :, None])[:, :, 0]
         out = np.empty((resid.shape[0], len(blocks)))
         for j, b in enumerate(blocks):
             pb = prec[:, b][:, :, b]
@@ -260,11 +258,6 @@ class GPDiscrepancy(NoiseModel):
 def _forward_solve(chol: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     """Solve ``L x = b`` for batched lower-triangular L (n, m, m) and b (n, m)."""
     return np.linalg.solve(chol, rhs[..., None])[..., 0]
-
-
-def _forward_solve_matrix(chol: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """Solve ``L X = B`` for batched L (n, m, m) and B (n, m, k)."""
-    return np.linalg.solve(chol, rhs)
 
 
 __all__ = ["GPDiscrepancy", "matern52_blocks"]

@@ -6,6 +6,7 @@ See docs/solvers.md#exact-linear-simulator.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numba
@@ -19,6 +20,10 @@ from bayescrash.signal.grid import TimeGrid
 
 
 def _broadcast_sets(name: str, value: float | np.ndarray, n_sets: int) -> np.ndarray:
+    if isinstance(value, float | int):  # the common case, checked without arrays
+        if not (math.isfinite(value) and value > 0):
+            raise InvalidParameterError(f"{name} must be positive and finite, got {value!r}")
+        return np.full(n_sets, float(value))
     arr = np.asarray(value, dtype=float)
     if arr.ndim > 1 or (arr.ndim == 1 and arr.size not in (1, n_sets)):
         raise InvalidParameterError(f"{name} must be a scalar or have shape ({n_sets},)")
@@ -29,7 +34,12 @@ def _broadcast_sets(name: str, value: float | np.ndarray, n_sets: int) -> np.nda
 
 
 def _broadcast_time(value: float | np.ndarray, n_sets: int) -> np.ndarray:
-    arr = np.broadcast_to(np.asarray(value, dtype=float), (n_sets,)).copy()
+    if isinstance(value, float | int):
+        if not math.isfinite(value):
+            raise InvalidParameterError("t_contact must be finite")
+        return np.full(n_sets, float(value))
+    arr = np.asarray(value, dtype=float)
+    arr = arr.copy() if arr.shape == (n_sets,) else np.broadcast_to(arr, (n_sets,)).copy()
     if not np.all(np.isfinite(arr)):
         raise InvalidParameterError("t_contact must be finite")
     return arr
