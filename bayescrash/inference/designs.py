@@ -181,37 +181,57 @@ def design_from_mapping(name: str, mapping: Mapping, description: str = "") -> D
 
 
 # -- fast vectorised log densities ------------------------------------------------------
-def _logpdf_function(prior: Prior):
-    """A closed-form vectorised log density equal to ``prior.logpdf`` (fallback: itself)."""
+def _gaussian_row(prior: Prior) -> tuple[bool, float, float, float] | None:
+    """``(of_log, loc, scale, log_const)`` of a prior that is a truncated normal of x or log x.
+
+    ``log_const`` includes the truncation mass (computed on the side of the mean with no
+    cancellation); None for any other prior.
+    """
     if isinstance(prior, TruncatedNormal):
         a, b = (prior.lower - prior.mean) / prior.sd, (prior.upper - prior.mean) / prior.sd
-        # log(Phi(b) - Phi(a)), computed on the side of the mean with no cancellation
         mass = ndtr(-a) - ndtr(-b) if a > 0 else ndtr(b) - ndtr(a)
-        log_z = float(np.log(mass))
-        const = -np.log(prior.sd) - _LOG_SQRT_2PI - log_z
-
-        def lp(x, p=prior, c=const):
-            z = (x - p.mean) / p.sd
-            return np.where((x >= p.lower) & (x <= p.upper), c - 0.5 * z * z, -np.inf)
-
-        return lp
+        return False, prior.mean, prior.sd, -np.log(prior.sd) - _LOG_SQRT_2PI - np.log(mass)
     if isinstance(prior, LogNormal):
-        mu, s = np.log(prior.median), prior.sigma
-        cdf = [ndtr((np.log(b) - mu) / s) if b > 0 else 0.0 for b in (prior.lower, prior.upper)]
-        const = -np.log(s) - _LOG_SQRT_2PI - np.log(cdf[1] - cdf[0])
+        mu, sd = float(np.log(prior.median)), prior.sigma
+        cdf = [ndtr((np.log(v) - mu) / sd) if v > 0 else 0.0 for v in (prior.lower, prior.upper)]
+        return True, mu, sd, -np.log(sd) - _LOG_SQRT_2PI - np.log(cdf[1] - cdf[0])
+    return None
 
-        def lp(x, p=prior, mu=mu, s=s, c=const):
+
+class _PriorTerms:
+    """The log prior of every column: normal and log-normal columns in one array pass.
+
+    The log prior is evaluated for every walker of every step, so the TruncatedNormal
+    and LogNormal columns (all of the built-in priors) are one array expression; any
+    other prior (Uniform, or one defined outside the package) uses its own ``logpdf``.
+    Tests check the sum against each prior's ``logpdf``.
+    """
+
+    def __init__(self, priors: tuple[Prior, ...]) -> None:
+        rows = {j: _gaussian_row(p) for j, p in enumerate(priors)}
+        gauss = [j for j, r in rows.items() if r is not None]
+        self._idx = np.array(gauss, dtype=int)
+        table = np.array([rows[j] for j in gauss], dtype=float).reshape(len(gauss), 4)
+        self._of_log = table[:, 0].astype(bool)
+        self._loc, self._scale, self._const = table[:, 1], table[:, 2], table[:, 3]
+        self._lo = np.array([priors[j].lower for j in gauss], dtype=float)
+        self._hi = np.array([priors[j].upper for j in gauss], dtype=float)
+        self._others = [(j, priors[j].logpdf) for j, r in rows.items() if r is None]
+
+    def __call__(self, theta: np.ndarray) -> np.ndarray:
+        """Summed log prior, theta (n, n_dim) -> (n,); -inf outside a prior's range."""
+        total = np.zeros(theta.shape[0])
+        if self._idx.size:
+            x = theta[:, self._idx]
             with np.errstate(divide="ignore", invalid="ignore"):
-                lx = np.log(x)
-                z = (lx - mu) / s
-                out = c - 0.5 * z * z - lx
-            return np.where((x > 0) & (x >= p.lower) & (x <= p.upper), out, -np.inf)
-
-        return lp
-    if isinstance(prior, Uniform):
-        c = -np.log(prior.upper - prior.lower)
-        return lambda x, p=prior: np.where((x >= p.lower) & (x <= p.upper), c, -np.inf)
-    return prior.logpdf
+                tx = np.where(self._of_log, np.log(x), x)
+                z = (tx - self._loc) / self._scale
+                vals = self._const - 0.5 * z * z - np.where(self._of_log, tx, 0.0)
+            inside = (x >= self._lo) & (x <= self._hi) & (~self._of_log | (x > 0))
+            total += np.where(inside.all(axis=1), vals.sum(axis=1), -np.inf)
+        for j, logpdf in self._others:
+            total += logpdf(theta[:, j])
+        return total
 
 
 class ParameterSpace:
@@ -239,7 +259,7 @@ class ParameterSpace:
         self.kinds: tuple[str, ...] = tuple(
             _kind(lo, up) for lo, up in zip(self.lower, self.upper, strict=False)
         )
-        self._logpdfs = [_logpdf_function(p) for p in priors]
+        self._prior_terms = _PriorTerms(priors)
 
     @property
     def n_dim(self) -> int:
@@ -259,10 +279,7 @@ class ParameterSpace:
     def log_prior(self, theta: np.ndarray) -> np.ndarray:
         """Log prior density in physical units, theta (n, n_dim) -> (n,); -inf out of bounds."""
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
-        total = np.zeros(theta.shape[0])
-        for j, lp in enumerate(self._logpdfs):
-            total += lp(theta[:, j])
-        return np.where(self.in_bounds(theta), total, -np.inf)
+        return np.where(self.in_bounds(theta), self._prior_terms(theta), -np.inf)
 
     def sample_prior(self, rng: np.random.Generator, n: int) -> np.ndarray:
         """``n`` prior draws, shape (n, n_dim)."""

@@ -115,3 +115,24 @@ def test_extension_parameters_use_their_own_priors():
     theta = space.sample_prior(np.random.default_rng(3), 40)
     expected = sum(p.logpdf(theta[:, j]) for j, p in enumerate(space.priors))
     np.testing.assert_allclose(space.log_prior(theta), expected, rtol=1e-10)
+
+
+def test_log_prior_of_mixed_prior_kinds_matches_each_priors_logpdf():
+    """Normal, log-normal and uniform columns together, and points outside each."""
+    d = design_from_mapping(
+        "mixed",
+        {
+            "k1": {"dist": "normal", "mean": 2e6, "sd": 3e5},
+            "k2": {"dist": "lognormal", "median": 1.5e6, "sigma": 0.7},
+            "c2": {"dist": "uniform", "lower": 100.0, "upper": 1e5},
+        },
+    )
+    space = d.resolve(BASE_PARAMETERS + NOISE)
+    theta = space.sample_prior(np.random.default_rng(4), 60)
+    expected = sum(p.logpdf(theta[:, j]) for j, p in enumerate(space.priors))
+    np.testing.assert_allclose(space.log_prior(theta), expected, rtol=1e-10)
+    theta[0, 1] = 0.0  # log-normal column at zero
+    theta[1, 3] = 2e5  # above the uniform prior's range
+    theta[2, 0] = -5.0  # below the normal column's bound
+    got = space.log_prior(theta)
+    assert np.all(got[:3] == -np.inf) and np.all(np.isfinite(got[3:]))
