@@ -37,6 +37,14 @@ def recordings(paths: list[Path], n: int) -> list[Path]:
     return out
 
 
+def _relative(path: Path) -> str:
+    """``path`` relative to the repository when inside it (for the README table)."""
+    try:
+        return str(path.resolve().relative_to(ROOT))
+    except ValueError:
+        return str(path)
+
+
 def one(path: Path) -> dict:
     """Diagnose one recording; per-stage wall times."""
     from bayescrash.diagnosis.run import diagnose_recording
@@ -102,7 +110,7 @@ def main() -> None:
         f"targets: < 30 s median {'MET' if median < 30 else 'NOT MET'}, "
         f"< 180 s each {'MET' if max(walls) < 180 else 'NOT MET'}"
     )
-    names = ", ".join(sorted({p.name for p in args.paths}))
+    names = ", ".join(sorted({_relative(p) for p in args.paths}))
     write_result(
         "diagnosis",
         f"`bench_diagnosis.py`: median of {len(runs)} diagnoses ({names}; baseline + 7 "
