@@ -162,39 +162,34 @@ class GPDiscrepancy(NoiseModel):
 
     def covariance(self, m: int, params: Mapping[str, np.ndarray]) -> np.ndarray:
         """Covariance of a residual vector of length ``m``, shape (n_sets, m, m)."""
-        ta, tv = self._sizes(m)
         amp = np.atleast_1d(np.asarray(params["disc_sd"], dtype=float))
         ell = np.atleast_1d(np.asarray(params["disc_time"], dtype=float))
         n = max(amp.size, ell.size)
         amp, ell = (np.ascontiguousarray(np.broadcast_to(x, (n,))) for x in (amp, ell))
-        times = np.concatenate([ta, tv])
-        is_acc = np.arange(m) < ta.size
-        base, taus, lag = self._fixed_parts(m)
+        times, is_acc, base, taus, lag = self._fixed_parts(m)
         t_ref = self._layout().t_ref
         return gp_covariance(times, is_acc, t_ref, base, amp, ell, _JITTER, taus, lag)
 
     def pointwise(self, resid, params):
         """Sequential conditionals ``log p(r_i | r_<i)`` (they sum to the joint)."""
         resid = np.ascontiguousarray(np.atleast_2d(resid), dtype=float)
-        ta, tv = self._sizes(resid.shape[1])
         n = resid.shape[0]
         amp, ell = (
             np.ascontiguousarray(np.broadcast_to(np.asarray(params[k], dtype=float), (n,)))
             for k in ("disc_sd", "disc_time")
         )
-        times = np.concatenate([ta, tv])
-        is_acc = np.arange(times.size) < ta.size
-        base, taus, lag = self._fixed_parts(resid.shape[1])
+        times, is_acc, base, taus, lag = self._fixed_parts(resid.shape[1])
         t_ref = self._layout().t_ref
         return gp_terms(resid, times, is_acc, t_ref, base, amp, ell, _JITTER, taus, lag)
 
-    def _fixed_parts(self, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Base covariance and lag table of a length-``m`` residual (cached)."""
+    def _fixed_parts(self, m: int) -> tuple[np.ndarray, ...]:
+        """Sample times, acceleration mask, base covariance and lag table (cached per m)."""
         cache = self.__dict__.setdefault("_fixed", {})
         if m not in cache:
             ta, tv = self._sizes(m)
-            taus, lag = lag_table(np.concatenate([ta, tv]))
-            cache[m] = (np.ascontiguousarray(self.base_covariance(m)), taus, lag)
+            times = np.concatenate([ta, tv])
+            base = np.ascontiguousarray(self.base_covariance(m))
+            cache[m] = (times, np.arange(m) < ta.size, base, *lag_table(times))
         return cache[m]
 
     def loo_units(self, resid, params):
