@@ -62,11 +62,9 @@ def one(path: Path) -> dict:
     stamps.append((total, "done"))
     stages = [(msg, t1 - t0) for (t0, msg), (t1, _) in itertools.pairwise(stamps)]
     ranking = result.ranking
-    n_sampled = (
-        1
-        + len(ranking.scored)
-        + (len(ranking.comparisons) > 1)
-        + (ranking.final is not ranking.baseline)
+    n_sampled = sum(fit.chain is not None for fit in ranking.screened.values()) + 1
+    n_sampled += (
+        ranking.final is not ranking.baseline and ranking.final.label not in ranking.screened
     )
     return {
         "recording": path.name,

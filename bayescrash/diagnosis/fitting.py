@@ -1,14 +1,15 @@
-"""Fit one candidate model to a recording and score it out of sample.
+"""Fit one candidate model to a recording, weigh its evidence and score it out of sample.
 
-:func:`fit_map` (least squares refined to the posterior mode) screens a candidate;
-:func:`sample_and_score` (short emcee run, PSIS-LOO) scores it. See
+:func:`fit_map` (least squares refined to the posterior mode) fits a candidate and
+:func:`laplace_evidence` approximates its marginal likelihood there (the decision);
+:func:`sample_and_score` (short emcee run, PSIS-LOO) scores it out of sample. See
 docs/diagnosis.md#fitting-a-candidate.
 """
 
 from __future__ import annotations
 
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import arviz as az
@@ -25,6 +26,34 @@ from bayescrash.inference.sampler import ChainResult, SamplerSettings, run_ensem
 SCORING_SETTINGS = SamplerSettings(min_steps=500, chunk=250, max_steps=750, max_wall_s=600.0)
 
 _FD_STEP = 1e-4
+#: Step (unconstrained units: 1% of a log-scaled parameter) of the Hessian of
+#: :func:`laplace_evidence`; large enough that the integrators' round-off (1e-6 of the
+#: log-likelihood) stays far below the second differences.
+LAPLACE_STEP = 1e-2
+#: Smallest curvature of the negative log posterior kept by :func:`laplace_evidence`
+#: (an sd of 2 unconstrained units, wider than any prior); a direction flatter than this,
+#: or curved upwards, means the mode search stopped short of a maximum.
+LAPLACE_MIN_CURVATURE = 0.25
+
+
+@dataclass(frozen=True)
+class LaplaceEvidence:
+    """Laplace approximation of a model's log marginal likelihood at its posterior mode.
+
+    ``log_z = log p(u*) + (d/2) log(2 pi) + (1/2) log det(Sigma)``, with ``Sigma`` the
+    inverse of the negative Hessian of the log posterior in the unconstrained space
+    (priors normalised, Jacobian included), so ``log_z`` approximates ``log p(y | M)``.
+    """
+
+    log_z: float
+    log_post_map: float
+    log_det_cov: float
+    n_floored: int
+
+    @property
+    def occam(self) -> float:
+        """``log_z - log p(u*)``: the posterior volume term (negative when it shrinks)."""
+        return self.log_z - self.log_post_map
 
 
 @dataclass(eq=False)
@@ -41,6 +70,24 @@ class CandidateFit:
     theta_draws: np.ndarray | None = None
     loo: az.ELPDData | None = None
     notes: list[str] = field(default_factory=list)
+    evidence: LaplaceEvidence | None = None
+
+    def __post_init__(self) -> None:
+        if self.evidence is None:
+            # a mode on a bound is weighed 2 steps inside it, where the stencil fits
+            lo, hi = self.space.unconstrained_bounds()
+            u = np.clip(self.u_map, lo + 2 * LAPLACE_STEP, hi - 2 * LAPLACE_STEP)
+            self.evidence = laplace_evidence(LogPosterior(self.likelihood, self.space), u)
+            if self.evidence.n_floored:
+                self.notes.append(
+                    f"Laplace evidence: {self.evidence.n_floored} direction(s) of the mode "
+                    f"flatter than curvature {LAPLACE_MIN_CURVATURE} (floored)"
+                )
+
+    @property
+    def log_evidence(self) -> float:
+        """Laplace log marginal likelihood (see :class:`LaplaceEvidence`)."""
+        return self.evidence.log_z
 
     @property
     def label(self) -> str:
@@ -85,6 +132,41 @@ def _gradient(f, u: np.ndarray) -> np.ndarray:
     vals = f(np.vstack([u + steps, u - steps]))
     with np.errstate(invalid="ignore"):  # -inf - -inf near a bound: NaN, masked by callers
         return (vals[:n] - vals[n:]) / (2 * _FD_STEP)
+
+
+def laplace_evidence(
+    log_post: Callable[[np.ndarray], np.ndarray], u_map: np.ndarray, step: float = LAPLACE_STEP
+) -> LaplaceEvidence:
+    """Laplace log evidence at the mode ``u_map`` (n_dim,) from a central-difference Hessian.
+
+    ``log_post`` maps points (n, n_dim) to normalised log posterior densities (n,) (a
+    :class:`LogPosterior`); all ``2 d^2 + 1`` points go to it in one batched call.
+    Eigenvalues of the negative Hessian below :data:`LAPLACE_MIN_CURVATURE` (a flat or
+    upward direction: the search stopped short of a maximum, or a parameter sits on a
+    bound) are raised to it and counted in ``n_floored``.
+    """
+    u = np.asarray(u_map, dtype=float)
+    d = u.size
+    eye = step * np.eye(d)
+    pairs = [(i, j) for i in range(d) for j in range(i + 1, d)]
+    rows = [u[None, :], u + eye, u - eye]
+    for sa, sb in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
+        rows.append(np.array([u + sa * eye[i] + sb * eye[j] for i, j in pairs]).reshape(-1, d))
+    vals = log_post(np.vstack(rows))
+    if not np.all(np.isfinite(vals)):
+        return LaplaceEvidence(-np.inf, float(vals[0]), np.nan, d)
+    f0, fp, fm = vals[0], vals[1 : 1 + d], vals[1 + d : 1 + 2 * d]
+    quad = vals[1 + 2 * d :].reshape(4, len(pairs))
+    hess = np.diag((fp - 2.0 * f0 + fm) / step**2)
+    for k, (i, j) in enumerate(pairs):
+        hess[i, j] = hess[j, i] = (quad[0, k] - quad[1, k] - quad[2, k] + quad[3, k]) / (
+            4.0 * step**2
+        )
+    curv = np.linalg.eigvalsh(-0.5 * (hess + hess.T))
+    n_floored = int(np.sum(curv < LAPLACE_MIN_CURVATURE))
+    log_det_cov = -float(np.sum(np.log(np.maximum(curv, LAPLACE_MIN_CURVATURE))))
+    log_z = float(f0) + 0.5 * d * np.log(2.0 * np.pi) + 0.5 * log_det_cov
+    return LaplaceEvidence(log_z, float(f0), log_det_cov, n_floored)
 
 
 #: Half-width (unconstrained units) of the box each round of :func:`find_mode` searches.

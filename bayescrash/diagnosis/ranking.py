@@ -21,29 +21,47 @@ from bayescrash.diagnosis.fitting import (
 )
 from bayescrash.inference.sampler import SamplerSettings
 
-#: Default decision rule (fixed on the development set; see docs/diagnosis.md).
-DEFAULT_Z = 1.645
-DEFAULT_MIN_DELTA = 4.0
-#: Candidates scored by MCMC + LOO after screening.
-DEFAULT_N_SCORED = 2
+#: Default decision rule: the least Laplace log Bayes factor over the parent model that
+#: names a mechanism (fixed on the development sets; see docs/diagnosis.md#the-decision-rule).
+DEFAULT_MIN_LOG_BF = 2.0
+#: Leading candidates sampled by MCMC and scored by PSIS-LOO (reported beside the evidence).
+DEFAULT_N_SCORED = 1
 
 
 @dataclass(frozen=True)
 class DecisionRule:
-    """Accept a richer model when its ELPD gain exceeds ``max(min_delta, z * se)``."""
+    """Accept a richer model when its Laplace log Bayes factor exceeds ``min_log_bf``.
 
-    z: float = DEFAULT_Z
-    min_delta: float = DEFAULT_MIN_DELTA
+    The Bayes factor is the ratio of the two models' marginal likelihoods, each
+    approximated at its posterior mode (:class:`~bayescrash.diagnosis.fitting.LaplaceEvidence`);
+    the prior odds are even.
+    """
 
-    def accepts(self, delta: float, se: float) -> bool:
-        """Whether an ELPD gain ``delta`` with standard error ``se`` clears the bar."""
-        return delta > max(self.min_delta, self.z * se)
+    min_log_bf: float = DEFAULT_MIN_LOG_BF
 
-    def false_alarm_rate(self) -> float:
-        """One-sided normal tail probability of one comparison at ``z``."""
-        from scipy.stats import norm
+    def accepts(self, log_bf: float) -> bool:
+        """Whether a log Bayes factor ``log_bf`` clears the bar."""
+        return bool(log_bf > self.min_log_bf)
 
-        return float(norm.sf(self.z))
+    def posterior_probability(self) -> float:
+        """Posterior probability of the richer model at the bar, under even prior odds."""
+        return float(1.0 / (1.0 + np.exp(-self.min_log_bf)))
+
+
+def log_bayes_factor(fit: CandidateFit, parent: CandidateFit) -> float:
+    """Laplace log Bayes factor of ``fit`` over ``parent`` (larger favours ``fit``)."""
+    return fit.log_evidence - parent.log_evidence
+
+
+def loglik_breakdown(fit: CandidateFit, parent: CandidateFit) -> dict[str, float]:
+    """Log-likelihood gain at the modes by evidence (channel acceleration, velocity, crush).
+
+    The terms are the sequential conditionals that sum to each channel's joint
+    log-likelihood, so a velocity entry is its gain given the channel's acceleration.
+    """
+    a = fit.likelihood.pointwise(fit.theta_map[None, :])
+    b = parent.likelihood.pointwise(parent.theta_map[None, :])
+    return {k: float(a[k].sum() - b[k].sum()) for k in a}
 
 
 @dataclass
@@ -52,38 +70,54 @@ class Ranking:
 
     baseline: CandidateFit
     screened: dict[str, CandidateFit]
-    scored: dict[str, CandidateFit]
     verdict: str
     final: CandidateFit
     mechanisms: list[str]
     comparisons: list[dict] = field(default_factory=list)
 
     def candidate_table(self) -> list[dict]:
-        """One row per first-step candidate: screening and (when scored) LOO figures."""
+        """One row per first-step candidate, best evidence first (LOO when it was sampled)."""
         rows = []
         for name, fit in self.screened.items():
             row = {
                 "mechanism": name,
+                "delta_log_evidence": log_bayes_factor(fit, self.baseline),
                 "delta_loglik_map": fit.loglik_map - self.baseline.loglik_map,
                 "n_extra_parameters": fit.n_dim - self.baseline.n_dim,
             }
-            if name in self.scored:
-                delta, se = elpd_difference(self.scored[name], self.baseline)
+            if fit.loo is not None:
+                delta, se = elpd_difference(fit, self.baseline)
                 row.update(
                     delta_elpd=delta,
                     delta_elpd_se=se,
-                    pareto_k_max=float(self.scored[name].pareto_k.max()),
-                    pareto_k_bad=int(np.sum(self.scored[name].pareto_k > 0.7)),
+                    pareto_k_max=float(fit.pareto_k.max()),
+                    pareto_k_bad=int(np.sum(fit.pareto_k > 0.7)),
                 )
             rows.append(row)
-        return sorted(rows, key=lambda r: -r.get("delta_elpd", -np.inf))
+        return sorted(rows, key=lambda r: -r["delta_log_evidence"])
 
 
-def screening_score(fit: CandidateFit, base: CandidateFit) -> float:
-    """BIC-penalised log-likelihood gain at the mode (larger is better)."""
-    n_points = sum(ch.data.size for ch in base.likelihood.channels)
-    extra = fit.n_dim - base.n_dim
-    return 2.0 * (fit.loglik_map - base.loglik_map) - extra * np.log(max(n_points, 2))
+def _comparison(step: int, fit: CandidateFit, parent: CandidateFit, rule: DecisionRule) -> dict:
+    """The record of one decision: evidence, its parts, and LOO when ``fit`` was scored."""
+    log_bf = log_bayes_factor(fit, parent)
+    out = {
+        "step": step,
+        "candidate": fit.extensions[-1],
+        "against": parent.label,
+        "delta_log_evidence": log_bf,
+        "delta_loglik_map": fit.loglik_map - parent.loglik_map,
+        "delta_occam": fit.evidence.occam - parent.evidence.occam,
+        "delta_loglik_by_evidence": loglik_breakdown(fit, parent),
+        "accepted": rule.accepts(log_bf),
+    }
+    if fit.loo is not None and parent.loo is not None:
+        delta, se = elpd_difference(fit, parent)
+        out.update(
+            delta_elpd=delta,
+            delta_elpd_se=se,
+            delta_elpd_by_evidence=evidence_breakdown(fit, parent),
+        )
+    return out
 
 
 def rank_mechanisms(
@@ -108,7 +142,9 @@ def rank_mechanisms(
     rng : np.random.Generator
     rule : DecisionRule
     n_scored : int
-        How many screened candidates get MCMC + LOO.
+        When no candidate clears the bar, how many of the leading ones are still sampled
+        by MCMC and scored by PSIS-LOO for the report (not for the decision). An
+        accepted model is sampled by the caller (the diagnosis' final run).
     greedy : bool
         Try a second mechanism on top of the first.
     progress : callable
@@ -120,63 +156,36 @@ def rank_mechanisms(
     base = sample_and_score(make_fit((), None), rng, baseline_settings or SCORING_SETTINGS)
     screened = {}
     for name in candidates:
-        progress(f"screening {name}")
+        progress(f"fitting {name} and weighing its evidence")
         screened[name] = make_fit((name,), base)
-    order = sorted(candidates, key=lambda n: -screening_score(screened[n], base))
-    scored = {}
-    for name in order[:n_scored]:
-        progress(f"scoring {name} (MCMC + PSIS-LOO)")
-        scored[name] = sample_and_score(screened[name], rng)
-    best = max(scored, key=lambda n: elpd_difference(scored[n], base)[0])
-    delta, se = elpd_difference(scored[best], base)
-    comparisons = [
-        {
-            "step": 1,
-            "candidate": best,
-            "against": "linear",
-            "delta_elpd": delta,
-            "delta_elpd_se": se,
-            "delta_elpd_by_evidence": evidence_breakdown(scored[best], base),
-            "accepted": rule.accepts(delta, se),
-        }
-    ]
-    if not rule.accepts(delta, se):
-        return Ranking(base, screened, scored, "none", base, [], comparisons)
-    final, mechanisms = scored[best], [best]
+    order = sorted(candidates, key=lambda n: -log_bayes_factor(screened[n], base))
+    best = order[0]
+    if not rule.accepts(log_bayes_factor(screened[best], base)):
+        for name in order[:n_scored]:
+            progress(f"scoring {name} out of sample (MCMC + PSIS-LOO)")
+            sample_and_score(screened[name], rng)
+        comparisons = [_comparison(1, screened[best], base, rule)]
+        return Ranking(base, screened, "none", base, [], comparisons)
+    comparisons = [_comparison(1, screened[best], base, rule)]
+    final, mechanisms = screened[best], [best]
     if greedy:
-        final, mechanisms = _greedy_step(
-            make_fit, candidates, final, rng, rule, comparisons, progress
-        )
-    return Ranking(base, screened, scored, best, final, mechanisms, comparisons)
+        final, mechanisms = _greedy_step(make_fit, candidates, final, rule, comparisons, progress)
+    return Ranking(base, screened, best, final, mechanisms, comparisons)
 
 
-def _greedy_step(make_fit, candidates, winner, rng, rule, comparisons, progress):
+def _greedy_step(make_fit, candidates, winner, rule, comparisons, progress):
     """Try each remaining extension on top of ``winner``; keep one if it clears the bar."""
     rest = [c for c in candidates if c not in winner.extensions]
     if not rest:
         return winner, list(winner.extensions)
     fits = {}
     for name in rest:
-        progress(f"greedy step: screening {winner.label}+{name}")
+        progress(f"greedy step: fitting {winner.label}+{name}")
         fits[name] = make_fit((*winner.extensions, name), winner)
-    top = max(rest, key=lambda n: screening_score(fits[n], winner))
-    progress(f"greedy step: scoring {winner.label}+{top}")
-    second = sample_and_score(fits[top], rng)
-    delta, se = elpd_difference(second, winner)
-    accepted = rule.accepts(delta, se)
-    comparisons.append(
-        {
-            "step": 2,
-            "candidate": top,
-            "against": winner.label,
-            "delta_elpd": delta,
-            "delta_elpd_se": se,
-            "delta_elpd_by_evidence": evidence_breakdown(second, winner),
-            "accepted": accepted,
-        }
-    )
-    if accepted:
-        return second, list(second.extensions)
+    top = max(rest, key=lambda n: log_bayes_factor(fits[n], winner))
+    comparisons.append(_comparison(2, fits[top], winner, rule))
+    if comparisons[-1]["accepted"]:
+        return fits[top], list(fits[top].extensions)
     return winner, list(winner.extensions)
 
 

@@ -14,7 +14,12 @@ from pathlib import Path
 import numpy as np
 
 from bayescrash.diagnosis import checks
-from bayescrash.diagnosis.fitting import CandidateFit, elpd_difference, sample_and_score
+from bayescrash.diagnosis.fitting import (
+    SCORING_SETTINGS,
+    CandidateFit,
+    elpd_difference,
+    sample_and_score,
+)
 from bayescrash.diagnosis.ranking import DecisionRule, Ranking, make_fitter, rank_mechanisms
 from bayescrash.diagnosis.scan import PHASE_NAMES, MismatchWindow, locate_mismatch
 from bayescrash.inference.assembly import load_for_channels
@@ -110,9 +115,9 @@ class Diagnosis:
             "checks": self.checks,
             "windows_residual_rms": self.window_rms,
             "decision_rule": {
-                "z": self.rule.z,
-                "min_delta_elpd": self.rule.min_delta,
-                "false_alarm_per_comparison": self.rule.false_alarm_rate(),
+                "criterion": "laplace_log_bayes_factor",
+                "min_log_bf": self.rule.min_log_bf,
+                "posterior_probability_at_bar": self.rule.posterior_probability(),
             },
             "localisation": {"false_alarm": LOCALISATION_FALSE_ALARM, "threshold": self.threshold},
             "explanation": explain(self),
@@ -142,7 +147,11 @@ def _param_stats(fit: CandidateFit, extension_only: bool = False) -> dict:
 def _candidates(ranking: Ranking) -> list[dict]:
     rows = []
     for row in ranking.candidate_table():
-        entry = {"mechanism": row["mechanism"], "delta_loglik_map": row["delta_loglik_map"]}
+        entry = {
+            "mechanism": row["mechanism"],
+            "delta_log_evidence": row["delta_log_evidence"],
+            "delta_loglik_map": row["delta_loglik_map"],
+        }
         for key in ("delta_elpd", "delta_elpd_se", "pareto_k_max", "pareto_k_bad"):
             if key in row:
                 entry[key] = row[key]
@@ -220,7 +229,8 @@ def diagnose_recording(
     greedy : bool
         Try a second mechanism on top of the first.
     refine : bool
-        Re-sample the final model's posterior with a longer run.
+        Sample the final model's posterior as long as the baseline's (else with the
+        shorter scoring caps, as the concealed study's ``--first-step-only`` does).
     """
     with single_threaded_blas():  # small matrices: threads only contend
         return _diagnose(
@@ -247,8 +257,9 @@ def _diagnose(
         make_fit, candidates, rng, rule, progress=progress, baseline_settings=POSTERIOR_SETTINGS
     )
     if ranking.final is not ranking.baseline:
-        progress(f"refining the posterior of {ranking.final.label}")
-        ranking.final = sample_and_score(ranking.final, rng, POSTERIOR_SETTINGS)
+        progress(f"sampling the posterior of {ranking.final.label} (MCMC + PSIS-LOO)")
+        settings = POSTERIOR_SETTINGS if refine else SCORING_SETTINGS
+        ranking.final = sample_and_score(ranking.final, rng, settings)
     progress("locating the mismatch")
     phases = checks.model_phases(ranking.baseline)
     ch = ranking.baseline.likelihood.channels[0]
@@ -294,13 +305,17 @@ def explain(d: Diagnosis) -> str:
         best = d.ranking.comparisons[0] if d.ranking.comparisons else None
         text = (
             f"The paper's linear model explains this recording within its noise: {where}. "
-            "No candidate physics improved the out-of-sample fit by the required margin"
+            f"No candidate physics raised the evidence by the required log Bayes factor "
+            f"of {d.rule.min_log_bf:g}"
         )
         if best:
-            text += (
-                f" (best: {best['candidate']}, {best['delta_elpd']:+.1f} "
-                f"+/- {best['delta_elpd_se']:.1f} ELPD)"
-            )
+            text += f" (best: {best['candidate']}, {best['delta_log_evidence']:+.1f}"
+            if "delta_elpd" in best:
+                text += (
+                    f"; out of sample {best['delta_elpd']:+.1f} "
+                    f"+/- {best['delta_elpd_se']:.1f} ELPD"
+                )
+            text += ")"
         return text + "."
     ext = get_extension(d.verdict)
     delta, se = elpd_difference(final, base)
@@ -313,11 +328,14 @@ def explain(d: Diagnosis) -> str:
         f"(the mechanism shows in the {ext.phase} phase)"
     )
     names = " and then ".join(m.replace("_", " ") for m in d.ranking.mechanisms)
+    first = d.ranking.comparisons[0]
+    decided = max(first["delta_loglik_by_evidence"].items(), key=lambda kv: kv[1])
     return (
         f"The paper's linear model misses {names}: {ext.meaning}. {where.capitalize()}; "
-        f"{phase_text}. Adding it improves the out-of-sample fit by {delta:.1f} +/- {se:.1f} "
-        f"ELPD and changes the RMSE from {checks.rmse(base):.1f} to "
-        f"{checks.rmse(final):.1f} m/s^2."
+        f"{phase_text}. Adding it raises the log evidence by {first['delta_log_evidence']:.1f} "
+        f"(most of the gain from {decided[0]}: {decided[1]:+.1f}), improves the out-of-sample "
+        f"fit by {delta:.1f} +/- {se:.1f} ELPD and changes the RMSE from "
+        f"{checks.rmse(base):.1f} to {checks.rmse(final):.1f} m/s^2."
     )
 
 

@@ -68,7 +68,16 @@ def build_document(scores: dict) -> Document:
         "Confusion matrix (rows: the concealed truth; columns: the verdict)",
     )
     doc.table(
-        ["recording", "truth", "verdict", "right", "best candidate", "ELPD gain", "se"],
+        [
+            "recording",
+            "truth",
+            "verdict",
+            "right",
+            "best candidate",
+            "log Bayes factor",
+            "ELPD gain",
+            "se",
+        ],
         [
             [
                 r["name"],
@@ -76,6 +85,7 @@ def build_document(scores: dict) -> Document:
                 r["verdict"],
                 "yes" if r["correct"] else "NO",
                 r.get("best_candidate"),
+                r.get("best_log_bf"),
                 r.get("best_delta_elpd"),
                 r.get("best_delta_elpd_se"),
             ]

@@ -94,19 +94,27 @@ def plot_fit(diagnosis, ax=None):
 
 
 def plot_candidates(diagnosis, ax=None):
-    """ELPD gain over the linear model per candidate, with standard errors."""
+    """Log Bayes factor of every candidate over the linear model (symmetric-log axis).
+
+    Candidates that were also sampled show their PSIS-LOO ELPD gain with its standard
+    error beside it.
+    """
     fig, ax = _axes(ax, (7, 3.8))
-    rows = [r for r in diagnosis.ranking.candidate_table() if "delta_elpd" in r]
-    names = [r["mechanism"] for r in rows]
-    delta = [r["delta_elpd"] for r in rows]
-    se = [r["delta_elpd_se"] for r in rows]
+    rows = diagnosis.ranking.candidate_table()[::-1]
     y = np.arange(len(rows))
-    ax.errorbar(delta, y, xerr=se, fmt="o", color="tab:red", capsize=4)
+    ax.plot([r["delta_log_evidence"] for r in rows], y, "o", color="tab:red",
+            label="log Bayes factor (Laplace)")  # fmt: skip
+    loo = [(k, r) for k, r in enumerate(rows) if "delta_elpd" in r]
+    if loo:
+        ax.errorbar([r["delta_elpd"] for _, r in loo], [k - 0.2 for k, _ in loo],
+                    xerr=[r["delta_elpd_se"] for _, r in loo], fmt="s", color="tab:blue",
+                    capsize=4, label="ELPD gain (PSIS-LOO) +/- se")  # fmt: skip
     ax.axvline(0, color="k", lw=0.8)
-    ax.axvline(diagnosis.rule.min_delta, color="gray", ls="--", lw=0.8, label="minimum gain")
-    ax.set_yticks(y, names)
+    ax.axvline(diagnosis.rule.min_log_bf, color="gray", ls="--", lw=0.8, label="decision bar")
+    ax.set_xscale("symlog", linthresh=10.0)
+    ax.set_yticks(y, [r["mechanism"] for r in rows])
     ax.set_ylim(-0.6, len(rows) - 0.4)
-    ax.set(xlabel="ELPD gain over the linear model (PSIS-LOO)", title="Candidate physics")
+    ax.set(xlabel="gain over the linear model", title="Candidate physics")
     ax.legend(fontsize=8)
     return fig
 
@@ -147,26 +155,24 @@ def answer(summary: dict) -> str:
     """The opening paragraph: what was asked, what the data say, how sure (from ``summary``)."""
     rec = summary["recording"]["title"] or summary["recording"]["source"]
     chans = list(summary["baseline"]["rating"])
-    scored = [c for c in summary["candidates"] if "delta_elpd" in c]
-    best = max(scored, key=lambda c: c["delta_elpd"]) if scored else None
-    rule = summary["decision_rule"]
+    cands = summary["candidates"]
+    best = max(cands, key=lambda c: c["delta_log_evidence"]) if cands else None
+    bar = summary["decision_rule"]["min_log_bf"]
     if summary["verdict"] == "none":
         said = "the paper's linear model is not beaten by any candidate physics"
         if best:
             said += (
-                f"; the best candidate, {best['mechanism']}, gains {best['delta_elpd']:.1f} "
-                f"+/- {best['delta_elpd_se']:.1f} ELPD, short of the rule's bar "
-                f"(z = {rule['z']:g} standard errors and at least {rule['min_delta_elpd']:g})"
+                f"; the best candidate, {best['mechanism']}, has a log Bayes factor of "
+                f"{best['delta_log_evidence']:.1f}, short of the rule's bar of {bar:g}"
             )
     else:
+        first = summary["greedy_steps"][0]
         gain = summary["final_vs_baseline"]
         said = (
-            f"the linear model misses {' and '.join(summary['mechanisms'])}: adding it gains "
-            f"{gain['delta_elpd']:.1f} +/- {gain['se']:.1f} ELPD "
-            f"({gain['delta_elpd'] / gain['se']:.1f} standard errors; the rule asks "
-            f"{rule['z']:g} and at least {rule['min_delta_elpd']:g})"
-            if gain["se"] > 0
-            else f"the linear model misses {' and '.join(summary['mechanisms'])}"
+            f"the linear model misses {' and '.join(summary['mechanisms'])}: the log Bayes "
+            f"factor of the first is {first['delta_log_evidence']:.1f} (the rule asks more "
+            f"than {bar:g}), and the final model gains {gain['delta_elpd']:.1f} +/- "
+            f"{gain['se']:.1f} ELPD out of sample"
         )
     ratings = "; ".join(
         f"{n} {summary['baseline']['rating'][n]['overall']:.2f} "
@@ -239,34 +245,42 @@ def write_report(diagnosis, summary: dict, out_dir: Path) -> dict[str, Path]:
         ),
     )
     doc.table(
-        ["mechanism", "phase", "ELPD gain", "se", "max Pareto k"],
+        ["mechanism", "phase", "log Bayes factor", "loglik gain at mode", "ELPD gain", "se",
+         "max Pareto k"],
         [
             [
                 c["mechanism"],
                 c["phase"],
-                c.get("delta_elpd", "screened out"),
+                c["delta_log_evidence"],
+                c["delta_loglik_map"],
+                c.get("delta_elpd", "not sampled"),
                 c.get("delta_elpd_se", ""),
                 c.get("pareto_k_max", ""),
             ]
             for c in summary["candidates"]
         ],
-        "Candidates (screened by the posterior mode; the best scored by PSIS-LOO)",
+        "Candidates over the linear model: the Laplace log Bayes factor decides (bar "
+        f"{summary['decision_rule']['min_log_bf']:g}); PSIS-LOO where the candidate was sampled",
+    )  # fmt: skip
+    doc.add("figure", (paths["candidates"], "Log Bayes factor of each candidate."))
+    groups = sorted(
+        {g for step in summary["greedy_steps"] for g in step["delta_loglik_by_evidence"]}
     )
-    doc.add("figure", (paths["candidates"], "ELPD gain of each scored candidate."))
-    groups = sorted({g for step in summary["greedy_steps"] for g in step["delta_elpd_by_evidence"]})
     doc.table(
-        ["step", "candidate", "against", "accepted", *groups],
+        ["step", "candidate", "against", "log Bayes factor", "accepted", *groups],
         [
             [
                 step["step"],
                 step["candidate"],
                 step["against"],
+                step["delta_log_evidence"],
                 step["accepted"],
-                *(step["delta_elpd_by_evidence"].get(g, "") for g in groups),
+                *(step["delta_loglik_by_evidence"].get(g, "") for g in groups),
             ]
             for step in summary["greedy_steps"]
         ],
-        "Which evidence decided: ELPD gain by channel and by the static crush",
+        "Which evidence decided: log-likelihood gain at the modes by channel, velocity and "
+        "static crush (sequential terms: a velocity gain is given its channel's acceleration)",
     )
     ppc = summary["checks"].get("predictive_checks", {})
     doc.table(

@@ -17,7 +17,8 @@ def _summary(verdict, mechanisms, candidates=()):
         "verdict": verdict,
         "mechanisms": list(mechanisms),
         "candidates": [
-            {"mechanism": c, "delta_elpd": 5.0, "delta_elpd_se": 1.0} for c in candidates
+            {"mechanism": c, "delta_log_evidence": 6.0, "delta_elpd": 5.0, "delta_elpd_se": 1.0}
+            for c in candidates
         ],
         "extended": {"parameters": {"unload_ratio": {"q05": 2.0, "q95": 9.0}}},
         "wall_s": 1.0,

@@ -65,7 +65,10 @@ def test_json_schema(separation_diagnosis):
                 assert 0.0 <= rating[key] <= 1.0
             assert rating["grade"] == grade(rating["overall"])
     for c in d["candidates"]:
-        assert "mechanism" in c and "delta_loglik_map" in c
+        assert "mechanism" in c and "delta_loglik_map" in c and "delta_log_evidence" in c
+    assert d["decision_rule"]["criterion"] == "laplace_log_bayes_factor"
+    first = d["greedy_steps"][0]
+    assert first["accepted"] == (first["delta_log_evidence"] > d["decision_rule"]["min_log_bf"])
 
 
 def test_clear_case_is_named_and_fit_improves(separation_diagnosis):

@@ -8,8 +8,8 @@ from bayescrash.report.concealed import answer, write_concealed_report
 def _scores() -> dict:
     rows = [
         {"name": "c0", "truth": "plastic_unloading", "verdict": "plastic_unloading",
-         "correct": True, "best_candidate": "plastic_unloading", "best_delta_elpd": 30.0,
-         "best_delta_elpd_se": 5.0},
+         "correct": True, "best_candidate": "plastic_unloading", "best_log_bf": 41.0,
+         "best_delta_elpd": 30.0, "best_delta_elpd_se": 5.0},
         {"name": "c1", "truth": "time_offset", "verdict": "none", "correct": False},
         {"name": "c2", "truth": "none", "verdict": "sensor_filter", "correct": False},
         {"name": "c3", "truth": "none", "verdict": "none", "correct": True},

@@ -1,0 +1,148 @@
+"""Fix the diagnosis decision threshold on a development set (never on a scored set).
+
+For every recording of SET_DIR that has a ``NAME.truth.json`` this fits the paper's
+linear model and every candidate to their posterior modes, exactly as the diagnosis
+screens them (no MCMC), and writes per candidate the gain in log-likelihood at the
+mode, in log posterior and in Laplace log evidence over the linear model. It then reads
+the truth files and prints, for each threshold on the Laplace log Bayes factor, the
+verdicts the rule "best candidate if its gain exceeds the threshold, else none" gives:
+top-1 accuracy on the single-mechanism cases and false alarms on the no-mechanism ones.
+
+Development sets (not committed; see docs/diagnosis.md#the-decision-rule)::
+
+    python data/concealed/make_concealed.py --seed 101 --out data/concealed-dev
+    python -m truthsim.make_sets --set concealed --seed 77 --out data/truth-dev/concealed
+    python benchmarks/decision_rule.py data/concealed-dev data/truth-dev/concealed
+
+Results go to ``benchmarks/results/decision_rule.json`` (``--out``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import warnings
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+THRESHOLDS = (0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 7.5, 10.0)
+
+
+def screen_one(path: str) -> dict:
+    """Modes and Laplace evidences of the linear model and every candidate on one recording."""
+    from bayescrash.diagnosis.ranking import make_fitter
+    from bayescrash.diagnosis.run import diagnosis_window
+    from bayescrash.inference.assembly import load_for_channels
+    from bayescrash.inference.likelihood import LikelihoodConfig
+    from bayescrash.inference.observations import observations_from_recording
+    from bayescrash.model.physics import registered_names
+    from bayescrash.model.vehicle import Vehicle
+
+    warnings.simplefilter("ignore")
+    start = time.perf_counter()
+    rec = load_for_channels(path, None)
+    obs = observations_from_recording(rec, None, diagnosis_window(rec, None))
+    vehicle = Vehicle.from_metadata(rec.metadata)
+    crush = rec.metadata.static_crush_mm if np.size(rec.metadata.static_crush_mm) else None
+    make_fit = make_fitter(vehicle, obs, LikelihoodConfig(), crush, np.random.default_rng(0))
+    base = make_fit((), None)
+    rows = []
+    for name in registered_names():
+        fit = make_fit((name,), base)
+        rows.append(
+            {
+                "mechanism": name,
+                "n_extra": fit.n_dim - base.n_dim,
+                "delta_loglik_map": fit.loglik_map - base.loglik_map,
+                "delta_log_post_map": fit.log_post_map - base.log_post_map,
+                "delta_log_evidence": fit.log_evidence - base.log_evidence,
+                "n_floored": fit.evidence.n_floored,
+            }
+        )
+    return {
+        "name": Path(path).stem,
+        "baseline_n_floored": base.evidence.n_floored,
+        "candidates": rows,
+        "wall_s": time.perf_counter() - start,
+    }
+
+
+def truth_of(path: Path) -> list[str]:
+    """True mechanisms from a truth file (either set format)."""
+    from bayescrash.diagnosis.concealed import true_mechanisms
+
+    return true_mechanisms(json.loads(path.with_suffix(".truth.json").read_text()))
+
+
+def verdict(row: dict, key: str, threshold: float) -> str:
+    """The rule's verdict on one screened recording."""
+    best = max(row["candidates"], key=lambda c: c[key])
+    return best["mechanism"] if best[key] > threshold else "none"
+
+
+def tabulate(rows: list[dict], key: str) -> list[dict]:
+    """Accuracy and false alarms of each threshold."""
+    out = []
+    for thr in THRESHOLDS:
+        single = [r for r in rows if len(r["truth"]) == 1]
+        nones = [r for r in rows if not r["truth"]]
+        doubles = [r for r in rows if len(r["truth"]) == 2]
+        out.append(
+            {
+                "threshold": thr,
+                "top1_single": sum(verdict(r, key, thr) == r["truth"][0] for r in single),
+                "n_single": len(single),
+                "false_alarms": sum(verdict(r, key, thr) != "none" for r in nones),
+                "n_none": len(nones),
+                "one_of_two": sum(verdict(r, key, thr) in r["truth"] for r in doubles),
+                "n_double": len(doubles),
+            }
+        )
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Screen every recording of the sets, then print the threshold table."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("sets", nargs="+", type=Path, help="development set folders")
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--out", type=Path, default=Path("benchmarks/results/decision_rule.json"))
+    args = parser.parse_args(argv)
+    paths = [p for d in args.sets for p in sorted(d.glob("*.csv"))]
+    paths = [p for p in paths if p.with_suffix(".truth.json").exists()]
+    if not paths:
+        parser.error("no recording with a NAME.truth.json in " + ", ".join(map(str, args.sets)))
+    rows = []
+    with ProcessPoolExecutor(args.jobs) as pool:
+        for k, row in enumerate(pool.map(screen_one, map(str, paths)), 1):
+            print(f"[{k}/{len(paths)}] {row['name']} {row['wall_s']:.0f} s", file=sys.stderr)
+            rows.append(row)
+    for path, row in zip(paths, rows, strict=True):
+        row["set"] = str(path.parent)
+        row["truth"] = truth_of(path)
+    tables = {}
+    for key in ("delta_log_evidence", "delta_loglik_map"):
+        tables[key] = {}
+        for d in args.sets:
+            tables[key][str(d)] = tabulate([r for r in rows if r["set"] == str(d)], key)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps({"rows": rows, "tables": tables}, indent=1))
+    for key, by_set in tables.items():
+        for d, table in by_set.items():
+            print(f"\n{key} on {d}")
+            print("threshold  top-1 (single)  false alarms  one of two")
+            for t in table:
+                print(
+                    f"{t['threshold']:9.1f}  {t['top1_single']:3d}/{t['n_single']:<3d}"
+                    f"        {t['false_alarms']:3d}/{t['n_none']:<3d}"
+                    f"      {t['one_of_two']:3d}/{t['n_double']}"
+                )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

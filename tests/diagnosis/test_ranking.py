@@ -1,0 +1,87 @@
+"""The selection logic of rank_mechanisms on fits whose evidence is set by hand."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from bayescrash.diagnosis import ranking
+from bayescrash.diagnosis.fitting import CandidateFit, LaplaceEvidence
+from bayescrash.diagnosis.ranking import DecisionRule, rank_mechanisms
+
+
+class _Lik:
+    """Stands in for a CrashLikelihood: one channel whose terms sum to ``loglik``."""
+
+    def __init__(self, loglik):
+        self.loglik = loglik
+
+    def pointwise(self, theta):
+        return {"acc_m2": np.full((1, 4), self.loglik / 4)}
+
+
+def _fit(extensions, log_z, loglik):
+    space = SimpleNamespace(from_unconstrained=lambda u: (u, 0.0), n_dim=4 + len(extensions))
+    ev = LaplaceEvidence(log_z, loglik - 1.0, 0.0, 0)
+    return CandidateFit(tuple(extensions), _Lik(loglik), space, np.zeros(1), loglik - 1.0,
+                        loglik, evidence=ev)  # fmt: skip
+
+
+def _make_fit(table):
+    """``make_fit`` over a table ``extensions -> log evidence`` (loglik = log_z + 2)."""
+
+    def make_fit(extensions, parent=None):
+        log_z = table[tuple(extensions)]
+        return _fit(extensions, log_z, log_z + 2.0)
+
+    return make_fit
+
+
+@pytest.fixture
+def sampled(monkeypatch):
+    """Record which fits are sampled instead of running MCMC."""
+    calls = []
+
+    def fake(fit, rng, settings=None):
+        calls.append(fit.label)
+        return fit
+
+    monkeypatch.setattr(ranking, "sample_and_score", fake)
+    return calls
+
+
+def test_largest_bayes_factor_wins_and_a_second_must_clear_the_bar_too(sampled):
+    table = {(): 0.0, ("a",): 10.0, ("b",): 4.0, ("c",): -3.0,
+             ("a", "b"): 11.0, ("a", "c"): 20.0}  # fmt: skip
+    r = rank_mechanisms(_make_fit(table), ["a", "b", "c"], np.random.default_rng(0),
+                        DecisionRule(min_log_bf=3.0))  # fmt: skip
+    assert r.verdict == "a" and r.mechanisms == ["a", "c"]
+    assert [c["delta_log_evidence"] for c in r.comparisons] == [10.0, 10.0]
+    assert [c["against"] for c in r.comparisons] == ["linear", "a"]
+    assert r.comparisons[0]["delta_loglik_by_evidence"] == {"acc_m2": pytest.approx(10.0)}
+    assert sampled == ["linear"]  # an accepted model is sampled by the caller
+    rows = r.candidate_table()
+    assert [row["mechanism"] for row in rows] == ["a", "b", "c"]
+
+
+def test_a_second_mechanism_under_the_bar_is_refused(sampled):
+    table = {(): 0.0, ("a",): 10.0, ("b",): 4.0, ("a", "b"): 12.9}
+    r = rank_mechanisms(_make_fit(table), ["a", "b"], np.random.default_rng(0),
+                        DecisionRule(min_log_bf=3.0))  # fmt: skip
+    assert r.mechanisms == ["a"] and r.final.label == "a"
+    assert r.comparisons[1]["accepted"] is False
+
+
+def test_under_the_bar_the_verdict_is_none_and_the_leader_is_scored(sampled):
+    table = {(): 0.0, ("a",): 2.9, ("b",): 1.0}
+    r = rank_mechanisms(_make_fit(table), ["a", "b"], np.random.default_rng(0),
+                        DecisionRule(min_log_bf=3.0), n_scored=1)  # fmt: skip
+    assert r.verdict == "none" and r.final is r.baseline and r.mechanisms == []
+    assert r.comparisons[0]["candidate"] == "a" and r.comparisons[0]["accepted"] is False
+    assert sampled == ["linear", "a"]
+
+
+def test_rule_at_its_bar():
+    rule = DecisionRule(min_log_bf=3.0)
+    assert not rule.accepts(3.0) and rule.accepts(3.01)
+    assert rule.posterior_probability() == pytest.approx(1 / (1 + np.exp(-3.0)))
