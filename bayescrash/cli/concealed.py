@@ -27,7 +27,13 @@ def add_options(group) -> None:
     group.add_argument(
         "--first-step-only",
         action="store_true",
-        help="skip the greedy second step and posterior refinement (faster)",
+        help="skip the greedy second step (implies --short-final; fastest)",
+    )
+    group.add_argument(
+        "--short-final",
+        action="store_true",
+        help="sample each final model with the short scoring run (750 steps) instead of "
+        "the baseline's 2400: verdicts are the same, the final posteriors coarser",
     )
 
 
@@ -55,7 +61,13 @@ def execute(args, parser=None) -> int:
     out = args.out or Path("reports") / NAME
     folder = runner.output(out, args, [set_dir])
     scores = run_concealed(
-        set_dir, folder.stage, args.seed, args.jobs, args.limit, not args.first_step_only
+        set_dir,
+        folder.stage,
+        args.seed,
+        args.jobs,
+        args.limit,
+        greedy=not args.first_step_only,
+        refine=not (args.first_step_only or args.short_final),
     )
     from bayescrash.report.concealed import write_concealed_report
 

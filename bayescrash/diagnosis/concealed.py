@@ -18,9 +18,9 @@ from bayescrash.model.physics import BUILTIN_EXTENSIONS
 LABELS: tuple[str, ...] = ("none", *BUILTIN_EXTENSIONS)
 
 
-def _diagnose_one(args: tuple[str, int, bool]) -> dict:
+def _diagnose_one(args: tuple[str, int, bool, bool]) -> dict:
     """Diagnose one recording (runs in a worker process); returns a flat result."""
-    path, seed, full = args
+    path, seed, greedy, refine = args
     import warnings
 
     from bayescrash.diagnosis.run import diagnose_recording
@@ -29,7 +29,7 @@ def _diagnose_one(args: tuple[str, int, bool]) -> dict:
     warnings.simplefilter("ignore")
     start = time.perf_counter()
     try:
-        result = diagnose_recording(path, seed=seed, greedy=full, refine=full)
+        result = diagnose_recording(path, seed=seed, greedy=greedy, refine=refine)
     except Exception as exc:  # one failed recording is scored as a miss; the rest go on
         summary = {"verdict": "error", "mechanisms": [], "candidates": [],
                    "error": f"{type(exc).__name__}: {exc}"}  # fmt: skip
@@ -183,9 +183,19 @@ def rescore(out_dir: Path, data_dir: Path) -> dict:
 
 
 def run_concealed(
-    data_dir: Path, out_dir: Path, seed: int, jobs: int, limit: int | None, full: bool
+    data_dir: Path,
+    out_dir: Path,
+    seed: int,
+    jobs: int,
+    limit: int | None,
+    greedy: bool = True,
+    refine: bool = True,
 ) -> dict:
     """Diagnose every scorable recording in ``data_dir``; write the scores into ``out_dir``.
+
+    ``greedy`` and ``refine`` are passed to
+    :func:`~bayescrash.diagnosis.run.diagnose_recording` (the second step; the final
+    model's posterior sampled as long as the baseline's, else with the scoring caps).
 
     A recording is scorable when ``NAME.csv`` has its sidecar ``NAME.json`` and its
     truth file ``NAME.truth.json`` (read only for scoring, after every diagnosis).
@@ -202,7 +212,7 @@ def run_concealed(
         raise BayescrashInputError(
             f"no scorable recordings in {data_dir} (NAME.csv with NAME.json and NAME.truth.json)"
         )
-    tasks = [(str(p), seed, full) for p in paths]
+    tasks = [(str(p), seed, greedy, refine) for p in paths]
     start = time.perf_counter()
     out_dir.mkdir(parents=True, exist_ok=True)
     log = out_dir / "diagnoses.jsonl"  # one line per finished recording, as they finish
@@ -212,7 +222,9 @@ def run_concealed(
             results = list(_progress(pool.map(_diagnose_one, tasks), len(tasks), log))
     else:
         results = list(_progress(map(_diagnose_one, tasks), len(tasks), log))
-    mode = "full (greedy step and refined posteriors)" if full else "first step only"
+    mode = ("greedy step" if greedy else "first step only") + (
+        ", full-length final posteriors" if refine else ", short final posteriors"
+    )
     return write_scores(
         results, data_dir, out_dir, {"wall_s": time.perf_counter() - start, "mode": mode}
     )

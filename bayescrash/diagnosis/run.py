@@ -230,7 +230,7 @@ def diagnose_recording(
         Try a second mechanism on top of the first.
     refine : bool
         Sample the final model's posterior as long as the baseline's (else with the
-        shorter scoring caps, as the concealed study's ``--first-step-only`` does).
+        shorter scoring caps, as the concealed study's ``--short-final`` does).
     """
     with single_threaded_blas():  # small matrices: threads only contend
         return _diagnose(

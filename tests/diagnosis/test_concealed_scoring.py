@@ -94,7 +94,7 @@ def test_a_failed_diagnosis_is_a_listed_miss(set_dir, monkeypatch):
         raise RuntimeError("no finite start")
 
     monkeypatch.setattr(run, "diagnose_recording", broken)
-    failed = concealed._diagnose_one((str(set_dir / "ts_cs.csv"), 0, False))
+    failed = concealed._diagnose_one((str(set_dir / "ts_cs.csv"), 0, False, False))
     assert failed["summary"]["verdict"] == "error"
     ok = {"name": "old_pu", "summary": _summary("plastic_unloading", ["plastic_unloading"])}
     s = score([ok, failed], set_dir)
