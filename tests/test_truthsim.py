@@ -206,7 +206,14 @@ def test_concealed_set_composition() -> None:
         assert "mechanism" not in json.dumps(side)
 
 
-@pytest.mark.parametrize("kind, name", [("concealed", "tc_000"), ("calibration", "cal_000")])
+@pytest.mark.parametrize(
+    "kind, name",
+    [
+        ("concealed", "tc_000"),
+        # 45 s (a full realistic car with its static crush): run with the slow tests
+        pytest.param("calibration", "cal_000", marks=pytest.mark.slow),
+    ],
+)
 def test_committed_first_case_reproduces(tmp_path: Path, kind: str, name: str) -> None:
     """The first committed case of each set regenerates byte for byte (seed 2026)."""
     committed = TRUTH / kind
