@@ -1,7 +1,7 @@
-"""Name the physics left out: screen, score and choose among candidate extensions.
+"""Name the physics left out: weigh every candidate extension by its evidence and choose.
 
-See docs/diagnosis.md#screen-score-verdict for the screen, score, verdict and greedy
-second step, and how the thresholds were fixed.
+See docs/diagnosis.md#the-decision-rule for the Laplace Bayes factors, the verdict, the
+greedy second step, and how the bar was fixed on the development sets.
 """
 
 from __future__ import annotations
