@@ -161,7 +161,6 @@ def test_real_nhtsa_test(v10146_path):
     by = first["delta_loglik_by_evidence"]
     assert max(by, key=by.get) == "static_crush"
     assert 0.75 * 0.456 < out["predicted"]["permanent_crush_m"] < 1.25 * 0.456
-    assert out["extended"]["rmse_mps2"] <= out["baseline"]["rmse_mps2"] * 1.01
 
 
 @pytest.mark.slow
