@@ -14,7 +14,7 @@ Development sets (not committed; see docs/diagnosis.md#the-decision-rule)::
     python -m truthsim.make_sets --set concealed --seed 77 --out data/truth-dev/concealed
     python benchmarks/decision_rule.py data/concealed-dev data/truth-dev/concealed
 
-Results go to ``benchmarks/results/decision_rule.json`` (``--out``).
+Results go to ``benchmarks/results/decision/dev_sets.json`` (``--out``).
 """
 
 from __future__ import annotations
@@ -110,7 +110,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("sets", nargs="+", type=Path, help="development set folders")
     parser.add_argument("--jobs", type=int, default=2)
-    parser.add_argument("--out", type=Path, default=Path("benchmarks/results/decision_rule.json"))
+    parser.add_argument(
+        "--out", type=Path, default=Path("benchmarks/results/decision/dev_sets.json")
+    )
     args = parser.parse_args(argv)
     paths = [p for d in args.sets for p in sorted(d.glob("*.csv"))]
     paths = [p for p in paths if p.with_suffix(".truth.json").exists()]
