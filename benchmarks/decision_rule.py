@@ -34,21 +34,13 @@ THRESHOLDS = (0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 7.5, 10.0)
 
 def screen_one(path: str) -> dict:
     """Modes and Laplace evidences of the linear model and every candidate on one recording."""
-    from bayescrash.diagnosis.ranking import make_fitter
-    from bayescrash.diagnosis.run import diagnosis_window
-    from bayescrash.inference.assembly import load_for_channels
-    from bayescrash.inference.likelihood import LikelihoodConfig
-    from bayescrash.inference.observations import observations_from_recording
+    from bayescrash.diagnosis.run import recording_fitter
     from bayescrash.model.physics import registered_names
-    from bayescrash.model.vehicle import Vehicle
 
     warnings.simplefilter("ignore")
     start = time.perf_counter()
-    rec = load_for_channels(path, None)
-    obs = observations_from_recording(rec, None, diagnosis_window(rec, None))
-    vehicle = Vehicle.from_metadata(rec.metadata)
-    crush = rec.metadata.static_crush_mm if np.size(rec.metadata.static_crush_mm) else None
-    make_fit = make_fitter(vehicle, obs, LikelihoodConfig(), crush, np.random.default_rng(0))
+    # the diagnosis' own set-up and seed (0), so these are its first-step modes
+    _, make_fit, _ = recording_fitter(path, None, None, None, np.random.default_rng(0))
     base = make_fit((), None)
     rows = []
     for name in registered_names():

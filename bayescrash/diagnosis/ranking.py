@@ -160,13 +160,14 @@ def rank_mechanisms(
         screened[name] = make_fit((name,), base)
     order = sorted(candidates, key=lambda n: -log_bayes_factor(screened[n], base))
     best = order[0]
-    if not rule.accepts(log_bayes_factor(screened[best], base)):
+    accepted = rule.accepts(log_bayes_factor(screened[best], base))
+    if not accepted:  # sampled for the report (an accepted model is sampled by the caller)
         for name in order[:n_scored]:
             progress(f"scoring {name} out of sample (MCMC + PSIS-LOO)")
             sample_and_score(screened[name], rng)
-        comparisons = [_comparison(1, screened[best], base, rule)]
-        return Ranking(base, screened, "none", base, [], comparisons)
     comparisons = [_comparison(1, screened[best], base, rule)]
+    if not accepted:
+        return Ranking(base, screened, "none", base, [], comparisons)
     final, mechanisms = screened[best], [best]
     if greedy:
         final, mechanisms = _greedy_step(make_fit, candidates, final, rule, comparisons, progress)

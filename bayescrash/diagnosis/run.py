@@ -245,14 +245,7 @@ def _diagnose(
     rule = rule or DecisionRule()
     candidates = registered_names() if candidates is None else tuple(candidates)
     rng = np.random.default_rng(seed)
-    rec = load_for_channels(recording, channels)
-    obs = observations_from_recording(rec, channels, window or diagnosis_window(rec, channels))
-    vehicle = Vehicle.from_metadata(rec.metadata)
-    crush = rec.metadata.static_crush_mm if np.size(rec.metadata.static_crush_mm) else None
-    # Every model is scored on the measured static crush too (an elastic one predicts
-    # none); the unit adds to the ELPD difference, not to its standard error.
-    config = config or LikelihoodConfig()
-    make_fit = make_fitter(vehicle, obs, config, crush, rng)
+    rec, make_fit, crush = recording_fitter(recording, channels, window, config, rng)
     ranking = rank_mechanisms(
         make_fit, candidates, rng, rule, progress=progress, baseline_settings=POSTERIOR_SETTINGS
     )
@@ -286,6 +279,26 @@ def _diagnose(
 #: Latest end of the default diagnosis window (s): a frontal pulse and its rebound
 #: are over by then, and the discrepancy covariance grows with the window.
 DIAGNOSIS_WINDOW_END_S = 0.2
+
+
+def recording_fitter(
+    recording: Recording | str | Path,
+    channels: Sequence[str] | None,
+    window: Sequence[float] | None,
+    config: LikelihoodConfig | None,
+    rng: np.random.Generator,
+) -> tuple[Recording, Callable, np.ndarray | None]:
+    """The recording, the diagnosis' ``make_fit`` on it, and its static crush (mm) if any.
+
+    Every model is scored on the measured static crush too (an elastic one predicts
+    none). ``rng`` drives the baseline's multi-start least squares.
+    """
+    rec = load_for_channels(recording, channels)
+    obs = observations_from_recording(rec, channels, window or diagnosis_window(rec, channels))
+    vehicle = Vehicle.from_metadata(rec.metadata)
+    crush = rec.metadata.static_crush_mm if np.size(rec.metadata.static_crush_mm) else None
+    make_fit = make_fitter(vehicle, obs, config or LikelihoodConfig(), crush, rng)
+    return rec, make_fit, crush
 
 
 def diagnosis_window(rec: Recording, channels: Sequence[str] | None) -> tuple[float, float]:
