@@ -168,7 +168,11 @@ def test_a_worker_killed_mid_task_is_replaced_and_the_fleet_completes(tmp_path, 
     df = pd.read_parquet(tmp_path / "out" / "fleet.parquet")
     assert len(df) == 5 and run.n_failed == 1
     assert (df[df["test_id"] != "broken"]["error"] == "").all()
-    assert killed["pid"] not in set(df["worker_pid"])  # every row came from a live worker
+    # the tests running on the killed worker were retried and finished on a live one (an
+    # earlier test that worker had already finished may keep its pid)
+    rerun = [t for t in df["test_id"] if any(f"bayescrash-fleet-{t}-" in k for k in killed["keys"])]
+    assert rerun, killed["keys"]
+    assert killed["pid"] not in set(df.set_index("test_id").loc[rerun, "worker_pid"])
     assert len(list((tmp_path / "out").glob("tests/*/done.json"))) == 5
 
 
