@@ -32,15 +32,20 @@ import numpy as np
 THRESHOLDS = (0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 7.5, 10.0)
 
 
-def screen_one(path: str) -> dict:
-    """Modes and Laplace evidences of the linear model and every candidate on one recording."""
+def screen_one(path: str, noise: str = "gp") -> dict:
+    """Modes and Laplace evidences of the linear model and every candidate on one recording.
+
+    ``noise`` is the likelihood's noise model (the diagnosis default is ``"gp"``).
+    """
     from bayescrash.diagnosis.run import recording_fitter
+    from bayescrash.inference.likelihood import LikelihoodConfig
     from bayescrash.model.physics import registered_names
 
     warnings.simplefilter("ignore")
     start = time.perf_counter()
     # the diagnosis' own set-up and seed (0), so these are its first-step modes
-    _, make_fit, _ = recording_fitter(path, None, None, None, np.random.default_rng(0))
+    config = LikelihoodConfig(noise=noise)
+    _, make_fit, _ = recording_fitter(path, None, None, config, np.random.default_rng(0))
     base = make_fit((), None)
     rows = []
     for name in registered_names():
@@ -97,6 +102,13 @@ def tabulate(rows: list[dict], key: str) -> list[dict]:
     return out
 
 
+def generated_by(args: argparse.Namespace) -> str:
+    """The command line and date that produced a results file."""
+    sets = " ".join(str(d) for d in args.sets)
+    noise = "" if args.noise == "gp" else f" --noise {args.noise}"
+    return f"python benchmarks/decision_rule.py {sets}{noise}, {time.strftime('%Y-%m-%d')}"
+
+
 def main(argv: list[str] | None = None) -> int:
     """Screen every recording of the sets, then print the threshold table."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -105,6 +117,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--out", type=Path, default=Path("benchmarks/results/decision/dev_sets.json")
     )
+    parser.add_argument(
+        "--noise",
+        default="gp",
+        help="noise model of the likelihood: gp (the diagnosis default), ar1 or iid",
+    )
     args = parser.parse_args(argv)
     paths = [p for d in args.sets for p in sorted(d.glob("*.csv"))]
     paths = [p for p in paths if p.with_suffix(".truth.json").exists()]
@@ -112,7 +129,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("no recording with a NAME.truth.json in " + ", ".join(map(str, args.sets)))
     rows = []
     with ProcessPoolExecutor(args.jobs) as pool:
-        for k, row in enumerate(pool.map(screen_one, map(str, paths)), 1):
+        jobs = pool.map(screen_one, map(str, paths), [args.noise] * len(paths))
+        for k, row in enumerate(jobs, 1):
             print(f"[{k}/{len(paths)}] {row['name']} {row['wall_s']:.0f} s", file=sys.stderr)
             rows.append(row)
     for path, row in zip(paths, rows, strict=True):
@@ -124,7 +142,8 @@ def main(argv: list[str] | None = None) -> int:
         for d in args.sets:
             tables[key][str(d)] = tabulate([r for r in rows if r["set"] == str(d)], key)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"rows": rows, "tables": tables}, indent=1))
+    result = {"generated_by": generated_by(args), "rows": rows, "tables": tables}
+    args.out.write_text(json.dumps(result, indent=1))
     for key, by_set in tables.items():
         for d, table in by_set.items():
             print(f"\n{key} on {d}")

@@ -33,7 +33,7 @@ def add_options(group) -> None:
         "--short-final",
         action="store_true",
         help="sample each final model with the short scoring run (750 steps) instead of "
-        "the baseline's 2400: verdicts are the same, the final posteriors coarser",
+        "2400: verdicts are the same, the final posteriors coarser",
     )
 
 

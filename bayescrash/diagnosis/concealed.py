@@ -195,7 +195,7 @@ def run_concealed(
 
     ``greedy`` and ``refine`` are passed to
     :func:`~bayescrash.diagnosis.run.diagnose_recording` (the second step; the final
-    model's posterior sampled as long as the baseline's, else with the scoring caps).
+    model's posterior sampled with the long caps, else with the scoring caps).
 
     A recording is scorable when ``NAME.csv`` has its sidecar ``NAME.json`` and its
     truth file ``NAME.truth.json`` (read only for scoring, after every diagnosis).

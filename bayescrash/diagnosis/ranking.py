@@ -129,6 +129,7 @@ def rank_mechanisms(
     greedy: bool = True,
     progress: Callable[[str], None] = lambda _: None,
     baseline_settings: SamplerSettings | None = None,
+    reference_settings: SamplerSettings = SCORING_SETTINGS,
 ) -> Ranking:
     """Run the whole selection (see module docstring).
 
@@ -150,10 +151,19 @@ def rank_mechanisms(
     progress : callable
         Receives one-line progress messages.
     baseline_settings : SamplerSettings, optional
-        Sampler caps of the baseline's run (it is also the reported calibration).
+        Sampler caps of the baseline's run when the verdict is ``none`` (it is then
+        the reported model; default :data:`SCORING_SETTINGS`).
+    reference_settings : SamplerSettings
+        Sampler caps of the baseline's run when a mechanism is named: it is then only
+        the "before" reference of the checks, ratings and ELPD difference.
+
+    Notes
+    -----
+    The decision needs only the modes and their Laplace evidence, so the baseline is
+    sampled after it, with the caps its role needs.
     """
-    progress("calibrating the paper's linear model")
-    base = sample_and_score(make_fit((), None), rng, baseline_settings or SCORING_SETTINGS)
+    progress("fitting the paper's linear model")
+    base = make_fit((), None)
     screened = {}
     for name in candidates:
         progress(f"fitting {name} and weighing its evidence")
@@ -161,6 +171,9 @@ def rank_mechanisms(
     order = sorted(candidates, key=lambda n: -log_bayes_factor(screened[n], base))
     best = order[0]
     accepted = rule.accepts(log_bayes_factor(screened[best], base))
+    progress("sampling the paper's linear model (MCMC + PSIS-LOO)")
+    base_caps = reference_settings if accepted else (baseline_settings or SCORING_SETTINGS)
+    sample_and_score(base, rng, base_caps)
     if not accepted:  # sampled for the report (an accepted model is sampled by the caller)
         for name in order[:n_scored]:
             progress(f"scoring {name} out of sample (MCMC + PSIS-LOO)")

@@ -47,7 +47,8 @@ COMPATIBLE_PHASES: dict[str, set[str]] = {
 #: Family-wise false-alarm rate of the mismatch localisation.
 LOCALISATION_FALSE_ALARM = 0.01
 
-#: Sampler caps of the baseline and the final model (longer than scoring runs).
+#: Sampler caps of the reported model: the final one, or the baseline when the verdict is
+#: ``none`` (longer than scoring runs; a baseline beside a named mechanism gets those).
 POSTERIOR_SETTINGS = SamplerSettings(min_steps=800, chunk=400, max_steps=2400, max_wall_s=600.0)
 
 
@@ -229,8 +230,8 @@ def diagnose_recording(
     greedy : bool
         Try a second mechanism on top of the first.
     refine : bool
-        Sample the final model's posterior as long as the baseline's (else with the
-        shorter scoring caps, as the concealed study's ``--short-final`` does).
+        Sample the final model's posterior with :data:`POSTERIOR_SETTINGS` (else with
+        the shorter scoring caps, as the concealed study's ``--short-final`` does).
     """
     with single_threaded_blas():  # small matrices: threads only contend
         return _diagnose(

@@ -6,8 +6,12 @@ import numpy as np
 import pytest
 
 from bayescrash.diagnosis import ranking
-from bayescrash.diagnosis.fitting import CandidateFit, LaplaceEvidence
+from bayescrash.diagnosis.fitting import SCORING_SETTINGS, CandidateFit, LaplaceEvidence
 from bayescrash.diagnosis.ranking import DecisionRule, rank_mechanisms
+from bayescrash.inference.sampler import SamplerSettings
+
+#: Caps the tests pass for the baseline when it is the reported model.
+LONG = SamplerSettings(min_steps=800, chunk=400, max_steps=2400)
 
 
 class _Lik:
@@ -39,11 +43,11 @@ def _make_fit(table):
 
 @pytest.fixture
 def sampled(monkeypatch):
-    """Record which fits are sampled instead of running MCMC."""
+    """Record which fits are sampled, and with which caps, instead of running MCMC."""
     calls = []
 
     def fake(fit, rng, settings=None):
-        calls.append(fit.label)
+        calls.append((fit.label, settings))
         return fit
 
     monkeypatch.setattr(ranking, "sample_and_score", fake)
@@ -54,12 +58,14 @@ def test_largest_bayes_factor_wins_and_a_second_must_clear_the_bar_too(sampled):
     table = {(): 0.0, ("a",): 10.0, ("b",): 4.0, ("c",): -3.0,
              ("a", "b"): 11.0, ("a", "c"): 20.0}  # fmt: skip
     r = rank_mechanisms(_make_fit(table), ["a", "b", "c"], np.random.default_rng(0),
-                        DecisionRule(min_log_bf=3.0))  # fmt: skip
+                        DecisionRule(min_log_bf=3.0), baseline_settings=LONG)  # fmt: skip
     assert r.verdict == "a" and r.mechanisms == ["a", "c"]
     assert [c["delta_log_evidence"] for c in r.comparisons] == [10.0, 10.0]
     assert [c["against"] for c in r.comparisons] == ["linear", "a"]
     assert r.comparisons[0]["delta_loglik_by_evidence"] == {"acc_m2": pytest.approx(10.0)}
-    assert sampled == ["linear"]  # an accepted model is sampled by the caller
+    # an accepted model is sampled by the caller; the baseline, now only the "before"
+    # reference, gets the short caps
+    assert sampled == [("linear", SCORING_SETTINGS)]
     rows = r.candidate_table()
     assert [row["mechanism"] for row in rows] == ["a", "b", "c"]
 
@@ -75,10 +81,13 @@ def test_a_second_mechanism_under_the_bar_is_refused(sampled):
 def test_under_the_bar_the_verdict_is_none_and_the_leader_is_scored(sampled):
     table = {(): 0.0, ("a",): 2.9, ("b",): 1.0}
     r = rank_mechanisms(_make_fit(table), ["a", "b"], np.random.default_rng(0),
-                        DecisionRule(min_log_bf=3.0), n_scored=1)  # fmt: skip
+                        DecisionRule(min_log_bf=3.0), n_scored=1,
+                        baseline_settings=LONG)  # fmt: skip
     assert r.verdict == "none" and r.final is r.baseline and r.mechanisms == []
     assert r.comparisons[0]["candidate"] == "a" and r.comparisons[0]["accepted"] is False
-    assert sampled == ["linear", "a"]
+    # the baseline is the reported model: the long caps; the leader is scored briefly
+    assert [label for label, _ in sampled] == ["linear", "a"]
+    assert sampled[0][1] is LONG and sampled[1][1] in (None, SCORING_SETTINGS)
 
 
 def test_rule_at_its_bar():
