@@ -1,0 +1,150 @@
+"""Predictive coverage of the diagnosed model on the truthsim calibration set.
+
+For every recording of SET_DIR (default ``data/truth/calibration``: 50 realistic cars
+made by the independent truth simulator, every real mechanism switched on) this runs
+the diagnosis as a user would (``diagnose_recording``, default channel, seed 0), then
+propagates the final model's posterior draws, extensions included, through
+``bayescrash.propagation.propagate.propagate`` and scores the 90% intervals of the five
+predicted quantities against the truth files (read only after every diagnosis):
+dynamic crush, permanent crush, rebound velocity, OLC and peak compartment
+deceleration (definitions: docs/truth_simulator.md). Target (issue 11): 80-97%.
+
+Nothing is fitted to the truth and no setting is chosen here; the numbers measure the
+diagnosis as it is. ``benchmarks/truth_baseline.py`` measured the same quantities for a
+plain linear calibration under AR(1).
+
+    OPENBLAS_NUM_THREADS=1 python benchmarks/truth_coverage.py [SET_DIR] [--jobs 2]
+
+Results: ``benchmarks/results/truth/truth_coverage.json`` (``--out``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import warnings
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_SET = ROOT / "data" / "truth" / "calibration"
+QUANTITIES = (
+    "dynamic_crush_m", "permanent_crush_m", "rebound_velocity_mps", "olc_mps2",
+    "peak_compartment_decel_mps2",
+)  # fmt: skip
+N_DRAWS = 1000  # posterior draws propagated per recording
+HORIZON_S = 0.3
+DT_S = 1e-4
+
+
+def predict_one(path: str) -> dict:
+    """Diagnose one recording and return its verdict and the five predictive quantiles."""
+    from bayescrash.diagnosis.run import diagnose_recording
+    from bayescrash.propagation.propagate import propagate
+
+    warnings.simplefilter("ignore")
+    start = time.perf_counter()
+    d = diagnose_recording(path, seed=0)
+    fit = d.ranking.final
+    lik = fit.likelihood
+    draws = fit.theta_draws if fit.theta_draws is not None else fit.theta_map[None, :]
+    rng = np.random.default_rng(0)
+    idx = np.sort(rng.choice(draws.shape[0], min(N_DRAWS, draws.shape[0]), replace=False))
+    theta = draws[idx, : lik.n_model]
+    model = lik.model
+    met = propagate(theta, model.vehicle, DT_S, round(HORIZON_S / DT_S) + 1, "m2", model=model)
+    values = {
+        "dynamic_crush_m": met["dynamic_crush_m"],
+        "permanent_crush_m": met["permanent_crush_m"],
+        "rebound_velocity_mps": np.abs(met["rebound_velocity_mps"]),
+        "olc_mps2": met["olc_mps2"],
+        "peak_compartment_decel_mps2": -met["peak_accel_m2_mps2"],
+    }
+    out = {
+        "name": Path(path).stem,
+        "verdict": d.verdict,
+        "mechanisms": list(d.ranking.mechanisms),
+        "n_draws": int(theta.shape[0]),
+        "stopped_by": None if fit.chain is None else fit.chain.stopped_by,
+        "wall_s": time.perf_counter() - start,
+    }
+    for q, x in values.items():
+        x = np.asarray(x, dtype=float)
+        x = x[np.isfinite(x)]
+        out[q] = (
+            {k: float(np.quantile(x, p)) for k, p in (("q05", 0.05), ("q50", 0.5), ("q95", 0.95))}
+            if x.size
+            else None
+        )
+    return out
+
+
+def score(rows: list[dict], set_dir: Path) -> dict:
+    """Coverage and median relative error of each quantity; verdict counts."""
+    cover, rel = {}, {}
+    for q in QUANTITIES:
+        inside, errors = [], []
+        for r in rows:
+            truth = json.loads((set_dir / f"{r['name']}.truth.json").read_text())[q]
+            p = r[q]
+            inside.append(p is not None and p["q05"] <= truth <= p["q95"])
+            if p is not None and truth:
+                errors.append(abs(p["q50"] - truth) / abs(truth))
+            r.setdefault("truth", {})[q] = truth
+        cover[q] = float(np.mean(inside)) if rows else None
+        rel[q] = float(np.median(errors)) if errors else None
+    verdicts: dict[str, int] = {}
+    for r in rows:
+        key = "+".join(r["mechanisms"]) or "none"
+        verdicts[key] = verdicts.get(key, 0) + 1
+    return {
+        "n": len(rows),
+        "coverage_90": cover,
+        "median_rel_error_of_median": rel,
+        "mechanisms_found": dict(sorted(verdicts.items(), key=lambda kv: -kv[1])),
+        "median_wall_s": float(np.median([r["wall_s"] for r in rows])) if rows else None,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Diagnose every recording of the set, then score and print the coverage table."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("set_dir", nargs="?", type=Path, default=DEFAULT_SET)
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--limit", type=int, default=None, help="only the first N recordings")
+    parser.add_argument(
+        "--out", type=Path, default=ROOT / "benchmarks/results/truth/truth_coverage.json"
+    )
+    args = parser.parse_args(argv)
+    paths = sorted(args.set_dir.glob("*.csv"))[: args.limit]
+    paths = [p for p in paths if p.with_suffix(".truth.json").exists()]
+    if not paths:
+        parser.error(f"no recording with a NAME.truth.json in {args.set_dir}")
+    rows = []
+    with ProcessPoolExecutor(args.jobs) as pool:
+        for k, row in enumerate(pool.map(predict_one, map(str, paths)), 1):
+            print(f"[{k}/{len(paths)}] {row['name']} {row['verdict']} {row['wall_s']:.0f} s",
+                  file=sys.stderr)  # fmt: skip
+            rows.append(row)
+    result = {
+        "generated_by": f"python benchmarks/truth_coverage.py {args.set_dir} "
+        f"({time.strftime('%Y-%m-%d')}, seed 0, default diagnosis)",
+        **score(rows, args.set_dir),
+        "cases": rows,
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=1))
+    print(f"\n{result['n']} recordings; mechanisms named: {result['mechanisms_found']}")
+    print("quantity                       90% coverage   median rel. error")
+    for q in QUANTITIES:
+        c, e = result["coverage_90"][q], result["median_rel_error_of_median"][q]
+        print(f"{q:30s} {100 * c:9.0f} %   {100 * e:12.0f} %")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
