@@ -16,6 +16,7 @@ import arviz as az
 import numpy as np
 import scipy.optimize
 
+from bayescrash.inference.convergence import assess_convergence
 from bayescrash.inference.designs import ParameterSpace
 from bayescrash.inference.likelihood import CrashLikelihood, LogPosterior
 from bayescrash.inference.lsq import fit_least_squares
@@ -123,6 +124,21 @@ class CandidateFit:
     def pareto_k(self) -> np.ndarray:
         """Pareto k per point, shape (n_points,)."""
         return np.asarray(self.loo.pareto_k).ravel()
+
+    def sampling(self) -> dict | None:
+        """How the posterior was sampled, by the package's convergence rule (None: unsampled).
+
+        :meth:`ConvergenceReport.to_dict` plus ``stopped_by`` (``"converged"``,
+        ``"max_steps"`` or ``"max_wall_s"``) and ``wall_s``.
+        """
+        if self.chain is None:
+            return None
+        report = assess_convergence(self.chain, tuple(self.space.names))
+        return {
+            **report.to_dict(),
+            "stopped_by": self.chain.stopped_by,
+            "wall_s": self.chain.wall_s,
+        }
 
 
 def _gradient(f, u: np.ndarray) -> np.ndarray:

@@ -88,6 +88,7 @@ class Diagnosis:
     def to_json(self) -> dict:
         """The ``diagnosis.json`` content."""
         base, final = self.ranking.baseline, self.ranking.final
+        sampling = final.sampling() or {}
         out = {
             "verdict": self.verdict,
             "mechanisms": list(self.ranking.mechanisms),
@@ -98,6 +99,7 @@ class Diagnosis:
                 "elpd_loo_se": base.elpd_se,
                 "parameters": _param_stats(base),
                 "rating": ratings_json(self.curves()["baseline"]),
+                "sampling": base.sampling(),
             },
             "extended": {
                 "model": final.label,
@@ -108,7 +110,12 @@ class Diagnosis:
                 "all_parameters": _param_stats(final),
                 "rating": ratings_json(self.curves()["extended"]),
                 "same_as_baseline": final is base,
+                "sampling": sampling or None,
             },
+            # the reported (final) model's sampler, by the package's convergence rule
+            "converged": bool(sampling.get("converged", False)),
+            "rhat_max": sampling.get("rhat_max"),
+            "ess_bulk_min": sampling.get("ess_bulk_min"),
             "candidates": _candidates(self.ranking),
             "greedy_steps": self.ranking.comparisons,
             "predicted": self.predicted,

@@ -223,6 +223,26 @@ def write_report(diagnosis, summary: dict, out_dir: Path) -> dict[str, Path]:
         "Fit before and after",
     )
     doc.add("note", summary["explanation"])
+    if not summary["converged"]:
+        doc.add(
+            "warn",
+            f"The sampler of the reported model ({final_name}) did NOT CONVERGE by the "
+            "package's rule (R-hat < 1.01, bulk ESS > 400, 50 autocorrelation times): its "
+            "intervals are indicative. The verdict rests on the modes' Laplace evidence, "
+            "not on these draws.",
+        )
+    doc.table(
+        ["model", "steps", "stopped by", "R-hat max", "bulk ESS min", "tau max", "converged"],
+        [
+            [label, s["n_steps"], s["stopped_by"], s["rhat_max"], s["ess_bulk_min"],
+             max(s["tau"].values()), s["converged"]]
+            for label, s in (("linear (paper)", summary["baseline"]["sampling"]),
+                             (f"diagnosed: {final_name}", ext["sampling"]))
+            if s is not None
+        ],
+        "How each posterior was sampled (emcee; the linear model beside a named mechanism "
+        "gets the short scoring caps: it is only the reference)",
+    )  # fmt: skip
     doc.add("h2", "ISO/TS 18571 ratings, linear and diagnosed model side by side")
     rows = []
     for n in summary["baseline"]["rating"]:

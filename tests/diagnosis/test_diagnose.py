@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 from bayescrash.cli.diagnose import main
+from bayescrash.diagnosis.fitting import SCORING_SETTINGS
 from bayescrash.diagnosis.run import diagnose_recording
+from bayescrash.inference.convergence import RULE
 from bayescrash.inference.synthetic import synthetic_recording
 from bayescrash.jsonutil import to_jsonable
 from bayescrash.model.crash_model import CrashModel
@@ -69,6 +71,22 @@ def test_json_schema(separation_diagnosis):
     assert d["decision_rule"]["criterion"] == "laplace_log_bayes_factor"
     first = d["greedy_steps"][0]
     assert first["accepted"] == (first["delta_log_evidence"] > d["decision_rule"]["min_log_bf"])
+    # how each posterior was sampled; a mechanism was named, so the baseline is only the
+    # "before" reference and got the short scoring caps
+    for side in ("baseline", "extended"):
+        s = d[side]["sampling"]
+        assert s["stopped_by"] in ("converged", "max_steps")
+        assert s["n_steps"] <= SCORING_SETTINGS.max_steps
+        assert (s["stopped_by"] == "max_steps") == (s["n_steps"] == SCORING_SETTINGS.max_steps)
+        # the flag is the package's rule applied to the reported statistics
+        rule = (s["rhat_max"] < RULE.rhat_max and s["ess_bulk_min"] > RULE.ess_min
+                and s["n_steps"] >= RULE.tau_multiple * max(s["tau"].values()))  # fmt: skip
+        assert s["converged"] == rule and (s["reasons"] == []) == rule
+        names = d[side]["all_parameters"] if side == "extended" else d[side]["parameters"]
+        # every model parameter, and the noise parameters beside them
+        assert set(names) < set(s["rhat"]) and {"disc_sd_m2", "disc_time_m2"} <= set(s["rhat"])
+    assert d["converged"] == d["extended"]["sampling"]["converged"]
+    assert d["rhat_max"] == d["extended"]["sampling"]["rhat_max"]
 
 
 def test_clear_case_is_named_and_fit_improves(separation_diagnosis):
@@ -86,6 +104,19 @@ def test_clear_case_is_named_and_fit_improves(separation_diagnosis):
     assert d["extended"]["same_as_baseline"] is False
 
 
+def test_report_says_how_each_posterior_was_sampled(separation_diagnosis, tmp_path):
+    from bayescrash.report.diagnosis import write_report
+
+    summary = to_jsonable(separation_diagnosis.to_json())
+    write_report(separation_diagnosis, summary, tmp_path)
+    md = (tmp_path / "report.md").read_text()
+    table = md.split("How each posterior was sampled", 1)[1]
+    rows = [line for line in table.splitlines() if line.startswith("| linear (paper) |")]
+    base = summary["baseline"]["sampling"]
+    assert rows and rows[0].split(" | ")[1:3] == [str(base["n_steps"]), base["stopped_by"]]
+    assert ("did NOT CONVERGE" in md) == (not summary["converged"])
+
+
 def test_cli_bad_input(tmp_path, capsys):
     assert main([str(tmp_path / "missing.csv")]) == 2
     assert "not found" in capsys.readouterr().err
@@ -96,7 +127,7 @@ def test_cli_bad_input(tmp_path, capsys):
     assert "examples" in capsys.readouterr().out
 
 
-def test_cli_writes_json(tmp_path):
+def test_cli_writes_json(tmp_path, capsys):
     model = CrashModel(Vehicle(400.0, 1200.0, 15.6))
     rec = synthetic_recording(
         model, BASE, np.random.default_rng(2), masses=("m2",), noise_fraction=0.03, n_samples=1500
@@ -105,6 +136,12 @@ def test_cli_writes_json(tmp_path):
     assert main([str(csv), "--out", str(tmp_path / "out"), "--no-report"]) == 0
     d = json.loads((tmp_path / "out" / "diagnosis.json").read_text())
     assert d["verdict"] == "none" and d["mechanisms"] == []
+    # the linear model is the reported one: sampled with the long caps, and the
+    # command says so when its sampler did not converge
+    assert d["extended"]["same_as_baseline"] is True
+    assert d["extended"]["sampling"] == d["baseline"]["sampling"]
+    assert d["baseline"]["sampling"]["n_steps"] > SCORING_SETTINGS.max_steps
+    assert ("NOT CONVERGED" in capsys.readouterr().out) == (not d["converged"])
 
 
 #: Mechanisms the current rule names on fewer than 2 of their 3 concealed cases
