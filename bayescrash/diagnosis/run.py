@@ -88,7 +88,8 @@ class Diagnosis:
     def to_json(self) -> dict:
         """The ``diagnosis.json`` content."""
         base, final = self.ranking.baseline, self.ranking.final
-        sampling = final.sampling() or {}
+        base_sampling = base.sampling()
+        sampling = (base_sampling if final is base else final.sampling()) or {}
         out = {
             "verdict": self.verdict,
             "mechanisms": list(self.ranking.mechanisms),
@@ -99,7 +100,7 @@ class Diagnosis:
                 "elpd_loo_se": base.elpd_se,
                 "parameters": _param_stats(base),
                 "rating": ratings_json(self.curves()["baseline"]),
-                "sampling": base.sampling(),
+                "sampling": base_sampling,
             },
             "extended": {
                 "model": final.label,

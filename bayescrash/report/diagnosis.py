@@ -11,6 +11,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from bayescrash.diagnosis import checks
+from bayescrash.inference.convergence import RULE
 from bayescrash.report.calibration import RATING_KEYS
 from bayescrash.report.html import Document, write_document
 from bayescrash.signal.kinematics import integrate_displacement, integrate_velocity
@@ -227,18 +228,18 @@ def write_report(diagnosis, summary: dict, out_dir: Path) -> dict[str, Path]:
         doc.add(
             "warn",
             f"The sampler of the reported model ({final_name}) did NOT CONVERGE by the "
-            "package's rule (R-hat < 1.01, bulk ESS > 400, 50 autocorrelation times): its "
-            "intervals are indicative. The verdict rests on the modes' Laplace evidence, "
-            "not on these draws.",
+            f"package's rule ({RULE.describe()}): its intervals are indicative. The "
+            "verdict rests on the modes' Laplace evidence, not on these draws.",
         )
+    runs = [("linear (paper)", summary["baseline"]["sampling"])]
+    if not ext["same_as_baseline"]:
+        runs.append((f"diagnosed: {final_name}", ext["sampling"]))
     doc.table(
         ["model", "steps", "stopped by", "R-hat max", "bulk ESS min", "tau max", "converged"],
         [
             [label, s["n_steps"], s["stopped_by"], s["rhat_max"], s["ess_bulk_min"],
              max(s["tau"].values()), s["converged"]]
-            for label, s in (("linear (paper)", summary["baseline"]["sampling"]),
-                             (f"diagnosed: {final_name}", ext["sampling"]))
-            if s is not None
+            for label, s in runs
         ],
         "How each posterior was sampled (emcee; the linear model beside a named mechanism "
         "gets the short scoring caps: it is only the reference)",
