@@ -29,15 +29,11 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
+from truth_baseline import HORIZON_S, QUANTITIES, predicted_quantiles
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_SET = ROOT / "data" / "truth" / "calibration"
-QUANTITIES = (
-    "dynamic_crush_m", "permanent_crush_m", "rebound_velocity_mps", "olc_mps2",
-    "peak_compartment_decel_mps2",
-)  # fmt: skip
 N_DRAWS = 1000  # posterior draws propagated per recording
-HORIZON_S = 0.3
 DT_S = 1e-4
 
 
@@ -57,13 +53,6 @@ def predict_one(path: str) -> dict:
     theta = draws[idx, : lik.n_model]
     model = lik.model
     met = propagate(theta, model.vehicle, DT_S, round(HORIZON_S / DT_S) + 1, "m2", model=model)
-    values = {
-        "dynamic_crush_m": met["dynamic_crush_m"],
-        "permanent_crush_m": met["permanent_crush_m"],
-        "rebound_velocity_mps": np.abs(met["rebound_velocity_mps"]),
-        "olc_mps2": met["olc_mps2"],
-        "peak_compartment_decel_mps2": -met["peak_accel_m2_mps2"],
-    }
     out = {
         "name": Path(path).stem,
         "verdict": d.verdict,
@@ -72,15 +61,7 @@ def predict_one(path: str) -> dict:
         "stopped_by": None if fit.chain is None else fit.chain.stopped_by,
         "wall_s": time.perf_counter() - start,
     }
-    for q, x in values.items():
-        x = np.asarray(x, dtype=float)
-        x = x[np.isfinite(x)]
-        out[q] = (
-            {k: float(np.quantile(x, p)) for k, p in (("q05", 0.05), ("q50", 0.5), ("q95", 0.95))}
-            if x.size
-            else None
-        )
-    return out
+    return {**out, **predicted_quantiles(met)}
 
 
 def score(rows: list[dict], set_dir: Path) -> dict:

@@ -81,13 +81,11 @@ def execute(args: argparse.Namespace, parser=None) -> int:
     print(f"verdict: {summary['verdict']}  ({summary['wall_s']:.0f} s)")
     print(summary["explanation"])
     if not summary["converged"]:
-        s = summary["extended"]["sampling"] or {}
+        s = summary["extended"]["sampling"]
         print(
-            f"WARNING: the sampler of the reported model ({summary['extended']['model']}) did "
-            f"NOT CONVERGE: {s.get('n_steps')} steps ({s.get('stopped_by')}), R-hat max "
-            f"{s.get('rhat_max', float('nan')):.3f}, bulk ESS min "
-            f"{s.get('ess_bulk_min', float('nan')):.0f}; its intervals are indicative "
-            "(the verdict rests on the modes' evidence, not on these draws)."
+            f"WARNING: reported model {summary['extended']['model']}: {s['message']} "
+            f"({s['stopped_by']}); its intervals are indicative (the verdict rests on the "
+            "modes' evidence, not on these draws)."
         )
     print(f"diagnosis written to {out / 'diagnosis.json'}")
     if not args.no_report:

@@ -128,14 +128,15 @@ class CandidateFit:
     def sampling(self) -> dict | None:
         """How the posterior was sampled, by the package's convergence rule (None: unsampled).
 
-        :meth:`ConvergenceReport.to_dict` plus ``stopped_by`` (``"converged"``,
-        ``"max_steps"`` or ``"max_wall_s"``) and ``wall_s``.
+        :meth:`ConvergenceReport.to_dict` plus its one-line ``message``, ``stopped_by``
+        (``"converged"``, ``"max_steps"`` or ``"max_wall_s"``) and ``wall_s``.
         """
         if self.chain is None:
             return None
         report = assess_convergence(self.chain, tuple(self.space.names))
         return {
             **report.to_dict(),
+            "message": report.message(),
             "stopped_by": self.chain.stopped_by,
             "wall_s": self.chain.wall_s,
         }
