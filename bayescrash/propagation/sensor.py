@@ -3,8 +3,9 @@
 Kennedy and O'Hagan's prediction of the real process where a channel was recorded: for
 each posterior draw, the model's filtered pulse of the channel's mass plus a draw of the
 ``gp`` model discrepancy conditioned on that draw's residual, integrated to velocity and
-displacement. It predicts the tested car at that sensor, not a design change (the
-discrepancy is this recording's). See docs/calibration.md#predictions-at-the-recorded-sensor.
+displacement, and advanced by a draw of the data-acquisition chain's unknown delay.
+It predicts the tested car at that sensor, not a design change (the discrepancy is this
+recording's). See docs/calibration.md#predictions-at-the-recorded-sensor.
 """
 
 from __future__ import annotations
@@ -30,11 +31,24 @@ SENSOR_METRICS: tuple[str, ...] = (
     "rebound_velocity_mps",
     "olc_mps2",
     "time_zero_velocity_s",
+    "crush_at_rebound_end_m",
 )
+#: Range (s) of the uniform prior on the delay of the data-acquisition chain between the
+#: structure and the recorded samples (analogue anti-alias filter, mount): from none (a
+#: phase-corrected chain) to the 0.30 ms group delay of a 4-pole Butterworth
+#: anti-alias filter at 1.4 kHz, the lowest corner that keeps a CFC 1000 channel's
+#: passband (SAE J211-1) flat. A recording's own samples cannot reveal it (it shifts
+#: every channel and the time zero alike), yet it adds ``v0 * delay`` to the
+#: integrated crush. docs/calibration.md#predictions-at-the-recorded-sensor.
+CHAIN_DELAY_S: tuple[float, float] = (0.0, 3.0e-4)
 #: Spacing (s) at which the discrepancy is drawn before cubic interpolation to the
 #: sample grid: a third of the prior median time scale (8 ms; the acceleration
 #: discrepancy correlates over about 3.6 ms, disc_time / sqrt(5)).
 DISCREPANCY_STEP_S = 1e-3
+#: Latest time (s, recording clock) searched for the end of the rebound (the most negative
+#: velocity): the diagnosis window's end, after which the discrepancy is unconditioned
+#: and its integral wanders.
+REBOUND_SEARCH_END_S = 0.2
 #: Draws conditioned at once (bounds memory: batch x g x g doubles).
 BATCH = 16
 
@@ -59,6 +73,8 @@ class SensorKinematics:
         Impact speed (m/s).
     corrected : bool
         True when the discrepancy is included.
+    delay_s : ndarray, shape (n_draws,)
+        Measurement-chain delay (s) each row was advanced by (zeros for the model alone).
     """
 
     times: np.ndarray
@@ -68,6 +84,7 @@ class SensorKinematics:
     contact_index: np.ndarray
     v0: float
     corrected: bool
+    delay_s: np.ndarray
 
     @property
     def dt(self) -> float:
@@ -99,6 +116,7 @@ def sensor_kinematics(
     channel_id: str | None = None,
     end_s: float = 0.3,
     discrepancy: bool = True,
+    chain_delay_s: tuple[float, float] = CHAIN_DELAY_S,
 ) -> SensorKinematics:
     """Predicted filtered acceleration, velocity and displacement at a recorded sensor.
 
@@ -118,6 +136,11 @@ def sensor_kinematics(
     discrepancy : bool
         Add the conditioned discrepancy (False: the model alone, filtered the same
         way, for comparison). Requires the ``gp`` noise model when True.
+    chain_delay_s : (float, float)
+        Bounds (s) of the uniform prior on the measurement chain's delay; with the
+        discrepancy, each row is advanced by its own draw (the recording lags the
+        structure: ``a(t) = a_rec(t + d)``, ``x(t) = x_rec(t + d) - v0 d``). ``(0, 0)``
+        takes the recording's clock as the structure's.
 
     Returns
     -------
@@ -157,15 +180,40 @@ def sensor_kinematics(
         # discrepancy, so the crush is counted from the earlier of the two
         t_c = np.minimum(t_c, 0.0)
     contact = np.ceil((t_c - grid.t0_s) / grid.dt_s - 1e-9).astype(np.int64)
+    delay = np.zeros(theta.shape[0])
+    v0 = model.vehicle.v0_mps
+    if discrepancy:
+        lo, hi = chain_delay_s
+        if not 0.0 <= lo <= hi:
+            raise InvalidParameterError(f"chain_delay_s must be 0 <= lo <= hi, got {chain_delay_s}")
+        delay = rng.uniform(lo, hi, theta.shape[0]) if hi > 0.0 else delay
+        accel, velocity = _advance(accel, delay, grid.dt_s), _advance(velocity, delay, grid.dt_s)
+        displacement = _advance(displacement, delay, grid.dt_s) - v0 * delay[:, None]
     return SensorKinematics(
         grid.times,
         accel,
         velocity,
         displacement,
         np.clip(contact, 0, n - 2),
-        model.vehicle.v0_mps,
+        v0,
         discrepancy,
+        delay,
     )
+
+
+def _advance(x: np.ndarray, delay: np.ndarray, dt: float) -> np.ndarray:
+    """Rows of ``x`` (n_rows, n) read ``delay`` (n_rows,) seconds later: ``x(t + d)``.
+
+    Linear interpolation between samples; the last sample is held past the end.
+    """
+    if not np.any(delay):
+        return x
+    n = x.shape[1]
+    pos = np.arange(n)[None, :] + delay[:, None] / dt
+    i0 = np.minimum(np.floor(pos).astype(np.int64), n - 1)
+    i1 = np.minimum(i0 + 1, n - 1)
+    w = np.clip(pos - i0, 0.0, 1.0)
+    return (1.0 - w) * np.take_along_axis(x, i0, axis=1) + w * np.take_along_axis(x, i1, axis=1)
 
 
 def _discrepancy(likelihood, ch, theta, times, rng) -> np.ndarray:
@@ -191,16 +239,25 @@ def _cumtrapz(x: np.ndarray, dt: float) -> np.ndarray:
     return out
 
 
-def sensor_metrics(kin: SensorKinematics) -> dict[str, np.ndarray]:
+def sensor_metrics(
+    kin: SensorKinematics, rebound_end_s: float = REBOUND_SEARCH_END_S
+) -> dict[str, np.ndarray]:
     """Pulse metrics of predicted sensor kinematics, each shape (n_draws,).
 
     - ``peak_decel_mps2``: largest filtered deceleration, ``max(-a)`` (positive);
     - ``dynamic_crush_m``: largest displacement since first contact;
-    - ``rebound_velocity_mps``: largest rearward speed, ``max(0, -min v)``;
+    - ``rebound_velocity_mps``: largest rearward speed up to ``rebound_end_s``,
+      ``max(0, -min v)``;
     - ``olc_mps2``: Euro NCAP OLC of the velocity and displacement from contact
       (NaN when the record ends first);
     - ``time_zero_velocity_s``: first time the velocity reaches zero (recording clock;
-      NaN if it does not).
+      NaN if it does not);
+    - ``crush_at_rebound_end_m``: displacement since contact when the velocity is most
+      negative, i.e. when the barrier stops pushing the car back. The front has
+      unloaded to (nearly) zero force there, so this estimates the permanent crush
+      from the acceleration alone, from above: the front can still spring back after
+      it leaves the barrier (Huang, *Vehicle Crash Mechanics*, 2002: static crush =
+      dynamic crush minus rebound).
     """
     n_draws, n = kin.accel.shape
     span = n - int(kin.contact_index.max())
@@ -211,10 +268,15 @@ def sensor_metrics(kin: SensorKinematics) -> dict[str, np.ndarray]:
     stopped = v <= 0.0
     first = np.argmax(stopped, axis=1)
     t_zero = np.where(stopped.any(axis=1), kin.times[idx[np.arange(n_draws), first]], np.nan)
+    searched = kin.times[idx] <= max(rebound_end_s, kin.times[kin.contact_index.max()])
+    v_searched = np.where(searched, v, np.inf)
+    rebound_end = np.argmin(v_searched, axis=1)
+    v_min = v[np.arange(n_draws), rebound_end]
     return {
         "peak_decel_mps2": np.max(-kin.accel, axis=1),
         "dynamic_crush_m": np.max(x, axis=1),
-        "rebound_velocity_mps": np.maximum(0.0, -np.min(v, axis=1)),
+        "rebound_velocity_mps": np.maximum(0.0, -v_min),
         "olc_mps2": olc_from_kinematics(v, x, kin.dt, kin.v0)["olc_mps2"],
         "time_zero_velocity_s": t_zero,
+        "crush_at_rebound_end_m": x[np.arange(n_draws), rebound_end],
     }

@@ -114,7 +114,7 @@ def constant_deceleration(accel=300.0, v0=15.0, dt=1e-4, n=3000, t0=-0.02):
     x = np.where(times < 0, v0 * times, x)
     a = np.where((times >= 0) & (times < t_stop), -accel, 0.0)
     contact = np.array([int(np.ceil(-t0 / dt - 1e-9))])
-    return SensorKinematics(times, a[None], v[None], x[None], contact, v0, False)
+    return SensorKinematics(times, a[None], v[None], x[None], contact, v0, False, np.zeros(1))
 
 
 def test_metrics_of_a_constant_deceleration():
@@ -153,7 +153,7 @@ def test_correction_brings_the_prediction_to_the_recording(likelihood):
     theta = np.repeat(theta, 8, axis=0)
     rng = np.random.default_rng(0)
     plain = sensor_kinematics(likelihood, theta, rng, discrepancy=False)
-    fixed = sensor_kinematics(likelihood, theta, rng)
+    fixed = sensor_kinematics(likelihood, theta, rng, chain_delay_s=(0.0, 0.0))
     ch = likelihood.channels[0]
     cols = np.rint((ch.times - plain.times[0]) / plain.dt).astype(int)
     rms_plain = np.sqrt(np.mean((plain.accel[:, cols] - ch.data) ** 2))
@@ -196,3 +196,56 @@ def test_crush_at_the_sensor_counts_from_the_recordings_time_zero():
     fixed = sensor_kinematics(lik, theta, rng)
     assert plain.times[plain.contact_index[0]] == pytest.approx(0.004, abs=1e-9)
     assert fixed.times[fixed.contact_index[0]] == pytest.approx(0.0, abs=1e-9)
+
+
+def rebound_pulse(accel=300.0, v0=15.0, v_rebound=3.0, dt=1e-4, n=4000, t0=-0.02):
+    """Constant deceleration A from contact until the car moves back at v_rebound, then
+    free flight; after 0.25 s a late, faster rearward drift (outside the rebound search)."""
+    times = t0 + dt * np.arange(n)
+    tc = np.clip(times, 0.0, None)
+    t_end = (v0 + v_rebound) / accel
+    tt = np.minimum(tc, t_end)
+    v = v0 - accel * tt
+    x = v0 * tt - 0.5 * accel * tt**2 - v_rebound * (tc - tt)
+    late = times > 0.25
+    v = np.where(late, v - 1.0, v)
+    x = np.where(late, x - 1.0 * (times - 0.25), x)
+    x = np.where(times < 0, v0 * times, x)
+    a = np.where((times >= 0) & (times < t_end), -accel, 0.0)
+    contact = np.array([int(np.ceil(-t0 / dt - 1e-9))])
+    return SensorKinematics(times, a[None], v[None], x[None], contact, v0, False, np.zeros(1))
+
+
+def test_crush_at_the_end_of_the_rebound():
+    # hand-worked: x_max = v0^2 / 2A; the push back to -v_r undoes v_r^2 / 2A of it
+    a, v0, vr = 300.0, 15.0, 3.0
+    met = sensor_metrics(rebound_pulse(a, v0, vr))
+    assert met["dynamic_crush_m"][0] == pytest.approx(v0**2 / (2 * a), rel=1e-3)
+    assert met["crush_at_rebound_end_m"][0] == pytest.approx((v0**2 - vr**2) / (2 * a), rel=2e-3)
+    # the late drift after REBOUND_SEARCH_END_S (0.2 s) is not the rebound
+    assert met["rebound_velocity_mps"][0] == pytest.approx(vr, abs=1e-9)
+
+
+def test_chain_delay_takes_v0_times_delay_off_the_crush(likelihood):
+    """A recording that lags the structure by d integrates v0 d of extra crush."""
+    names = likelihood.parameter_names
+    base = {"k1": 9e5, "k2": 6e5, "c1": 2e4, "c2": 1e4}
+    theta = np.array([[base.get(n, 0.5 if n.startswith("disc_sd") else 0.008) for n in names]])
+    theta = np.repeat(theta, 4, axis=0)
+    d = 2.5e-4  # 2.5 samples at 10 kHz
+    none = sensor_kinematics(likelihood, theta, np.random.default_rng(3), chain_delay_s=(0.0, 0.0))
+    late = sensor_kinematics(likelihood, theta, np.random.default_rng(3), chain_delay_s=(d, d))
+    np.testing.assert_allclose(late.delay_s, d)
+    a, b = sensor_metrics(none), sensor_metrics(late)
+    v0 = likelihood.model.vehicle.v0_mps
+    np.testing.assert_allclose(b["dynamic_crush_m"], a["dynamic_crush_m"] - v0 * d, atol=2e-5)
+    t_a, t_b = a["time_zero_velocity_s"], b["time_zero_velocity_s"]
+    np.testing.assert_allclose(t_b, t_a - d, atol=1.01e-4)  # to one sample
+    np.testing.assert_allclose(b["rebound_velocity_mps"], a["rebound_velocity_mps"], rtol=1e-3)
+    np.testing.assert_allclose(b["peak_decel_mps2"], a["peak_decel_mps2"], rtol=1e-3)
+    # the default prior spreads the delays over [0, 0.3 ms]
+    spread = sensor_kinematics(likelihood, np.repeat(theta[:1], 64, axis=0),
+                               np.random.default_rng(4))  # fmt: skip
+    assert 0.0 <= spread.delay_s.min() < 0.5e-4 and 2.5e-4 < spread.delay_s.max() <= 3e-4
+    with pytest.raises(InvalidParameterError, match="chain_delay_s"):
+        sensor_kinematics(likelihood, theta, np.random.default_rng(0), chain_delay_s=(2e-4, 1e-4))
