@@ -12,8 +12,11 @@ deceleration (definitions: docs/truth_simulator.md). Target (issue 11): 80-97%.
 Each quantity is scored twice: from the model alone (``propagate``), and at the recorded
 sensor with the model discrepancy the recording showed
 (``bayescrash.propagation.sensor``: model plus conditioned ``gp`` discrepancy, the
-Kennedy-O'Hagan prediction of the real process; permanent crush has no sensor form and
-keeps the model's).
+Kennedy-O'Hagan prediction of the real process, advanced by a draw of the measurement
+chain's delay; the permanent crush at the sensor is the displacement at the end of the
+rebound, ``crush_at_rebound_end_m``). The model's barrier force (CFC60, as the
+diagnosis reports it) is scored too: its peak and the time of the peak against the
+truth's barrier force after the same filter.
 
 Nothing is fitted to the truth and no setting is chosen here; the numbers measure the
 diagnosis as it is. ``benchmarks/truth_baseline.py`` measured the same quantities for a
@@ -46,7 +49,7 @@ DT_S = 1e-4
 
 def predict_one(path: str) -> dict:
     """Diagnose one recording and return its verdict and the five predictive quantiles."""
-    from bayescrash.diagnosis.run import diagnose_recording
+    from bayescrash.diagnosis.run import barrier_force, diagnose_recording
     from bayescrash.propagation.propagate import propagate
     from bayescrash.propagation.sensor import sensor_kinematics, sensor_metrics
 
@@ -66,12 +69,18 @@ def predict_one(path: str) -> dict:
     corrected = predicted_quantiles(
         {
             "dynamic_crush_m": sensor["dynamic_crush_m"],
-            "permanent_crush_m": met["permanent_crush_m"],
+            "permanent_crush_m": sensor["crush_at_rebound_end_m"],
             "rebound_velocity_mps": -sensor["rebound_velocity_mps"],
             "olc_mps2": sensor["olc_mps2"],
             "peak_accel_m2_mps2": -sensor["peak_decel_mps2"],
         }
     )
+    bf = barrier_force(lik, theta)
+    force = bf["filtered"]
+    barrier = {
+        "peak_N": _quantiles(force.max(axis=1)),
+        "peak_time_s": _quantiles(bf["times"][force.argmax(axis=1)]),
+    }
     out = {
         "name": Path(path).stem,
         "verdict": d.verdict,
@@ -80,8 +89,41 @@ def predict_one(path: str) -> dict:
         "stopped_by": None if fit.chain is None else fit.chain.stopped_by,
         "wall_s": time.perf_counter() - start,
     }
-    return {**out, **predicted_quantiles(met), "sensor": corrected,
+    return {**out, **predicted_quantiles(met), "sensor": corrected, "barrier": barrier,
             "channel_mass": lik.channels[0].obs.mass}  # fmt: skip
+
+
+def _quantiles(x: np.ndarray) -> dict:
+    x = np.asarray(x, dtype=float)
+    return {f"q{round(100 * p):02d}": float(np.quantile(x, p)) for p in (0.05, 0.5, 0.95)}
+
+
+def truth_barrier(set_dir: Path, name: str) -> dict:
+    """The truth's barrier-force peak (N) and its time (s) after CFC60."""
+    from bayescrash.signal import cfc_filter
+
+    b = json.loads((set_dir / f"{name}.truth.json").read_text())["barrier_force_kn"]
+    force = cfc_filter(1e3 * np.asarray(b["values"], dtype=float), b["dt_s"], 60)
+    peak_t = b["t0_s"] + b["dt_s"] * int(force.argmax())
+    return {"peak_N": float(force.max()), "peak_time_s": peak_t}
+
+
+def score_barrier(rows: list[dict], set_dir: Path) -> dict:
+    """Coverage and median error of the barrier-force peak and its time (rows with one)."""
+    rows = [r for r in rows if "barrier" in r]
+    out = {"n": len(rows)}
+    for q in ("peak_N", "peak_time_s"):
+        truth = [truth_barrier(set_dir, r["name"])[q] for r in rows]
+        pairs = list(zip([r["barrier"][q] for r in rows], truth, strict=True))
+        out[q] = {
+            "coverage_90": float(np.mean([p["q05"] <= t <= p["q95"] for p, t in pairs])),
+            "median_rel_error_of_median": float(
+                np.median([abs(p["q50"] - t) / abs(t) for p, t in pairs])
+            ),
+            "truth_above_interval": int(sum(t > p["q95"] for p, t in pairs)),
+            "median_abs_error_of_median": float(np.median([abs(p["q50"] - t) for p, t in pairs])),
+        }
+    return out
 
 
 def score(rows: list[dict], set_dir: Path, key: str | None = None) -> dict:
@@ -166,6 +208,7 @@ def main(argv: list[str] | None = None) -> int:
             k: v for k, v in score(rows, args.set_dir, "sensor").items()
             if k in ("coverage_90", "median_rel_error_of_median", "truth_above_interval")
         },
+        "barrier_force": score_barrier(rows, args.set_dir) if rows else None,
         "cases": rows,
     }  # fmt: skip
     args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -179,6 +222,11 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"{q:30s} {100 * c:9.0f} % / {100 * cs:3.0f} %   {100 * e:9.0f} % / {100 * es:3.0f} %"
         )
+    bar = result["barrier_force"]
+    for q in ("peak_N", "peak_time_s"):
+        b = bar[q]
+        print(f"barrier force {q:16s} {100 * b['coverage_90']:9.0f} %"
+              f"{100 * b['median_rel_error_of_median']:22.0f} %")  # fmt: skip
     return 0
 
 

@@ -33,6 +33,7 @@ from bayescrash.model.physics import get_extension, registered_names
 from bayescrash.model.vehicle import Vehicle
 from bayescrash.propagation.sensor import sensor_kinematics, sensor_metrics
 from bayescrash.recordings import Recording
+from bayescrash.signal import cfc_filter
 from bayescrash.signal.grid import TimeGrid
 
 #: Window labels consistent with a mechanism's declared phase: the phase itself and
@@ -171,9 +172,50 @@ def _candidates(ranking: Ranking) -> list[dict]:
     return rows
 
 
+#: Channel frequency class of the predicted barrier force (load-cell walls are reported
+#: at CFC60) and how long before contact its zero history starts, so the filter sees
+#: the force rise from zero instead of a reflected copy of its value at contact.
+BARRIER_CFC = 60
+BARRIER_LEAD_S = 0.02
+
+
+def barrier_force(lik: CrashLikelihood, theta: np.ndarray, end_s: float = 0.3) -> dict:
+    """The model's barrier force on the recording's clock, raw and after CFC60.
+
+    Parameters
+    ----------
+    lik : CrashLikelihood
+    theta : ndarray, shape (n_draws, n_model)
+        Model parameters (the recording's extensions kept: a time offset moves contact).
+    end_s : float
+        End of the history (s).
+
+    Returns
+    -------
+    dict
+        ``times`` (n,), ``raw`` and ``filtered`` (n_draws, n) in N, from
+        ``-BARRIER_LEAD_S``; ``contact_s`` (n_draws,); ``response``, the simulator's
+        :class:`~bayescrash.model.solvers.response.Response` (``v1``, ``v2`` and the
+        scalars).
+    """
+    grid = TimeGrid(-BARRIER_LEAD_S, lik.dt, round((end_s + BARRIER_LEAD_S) / lik.dt) + 1)
+    resp = lik.model.simulate(theta, grid, ("barrier_force", "v1", "v2"))
+    raw = np.asarray(resp["barrier_force"], dtype=float)
+    return {
+        "times": grid.times,
+        "raw": raw,
+        "filtered": cfc_filter(raw, grid.dt_s, BARRIER_CFC),
+        "contact_s": lik.model.contact_times(theta),
+        "response": resp,
+    }
+
+
 def predicted_quantities(fit: CandidateFit, rng: np.random.Generator, n_draws: int = 200) -> dict:
     """Quantities the recording did not contain, from the model's posterior draws.
 
+    The barrier force is the model's front-element force after CFC60 (as load cells
+    are reported): its peak, the time of the peak, the impulse and the force at
+    contact (the Kelvin damper's ``c1 v0`` step; docs/diagnosis.md#predicted-quantities).
     ``at_sensor`` adds, per fitted channel of a mass, the pulse metrics at that sensor
     with the discrepancy the recording showed (:func:`sensor_predictions`).
     """
@@ -181,9 +223,8 @@ def predicted_quantities(fit: CandidateFit, rng: np.random.Generator, n_draws: i
     draws = fit.theta_draws if fit.theta_draws is not None else fit.theta_map[None, :]
     full = draws[:: max(1, draws.shape[0] // n_draws)]
     sub = full[:, : lik.n_model]
-    grid = TimeGrid(0.0, lik.dt, round(0.3 / lik.dt) + 1)
-    resp = lik.model.simulate(sub, grid, ("barrier_force", "v1", "v2"))
-    force = resp["barrier_force"]
+    bf = barrier_force(lik, sub)
+    resp, times, force = bf["response"], bf["times"], bf["filtered"]
     v = lik.model.vehicle
     v_cg = (v.m1_kg * resp["v1"] + v.m2_kg * resp["v2"]) / v.test_mass_kg
 
@@ -191,20 +232,29 @@ def predicted_quantities(fit: CandidateFit, rng: np.random.Generator, n_draws: i
         return describe(x, SCHEMA_STATS)
 
     peak = force.max(axis=1)
-    peak_t = grid.times[force.argmax(axis=1)]
+    peak_t = times[force.argmax(axis=1)]
+    impulse = np.trapezoid(np.maximum(bf["raw"], 0.0), dx=lik.dt, axis=1)
+    rows = np.arange(sub.shape[0])
+    first = np.minimum(np.searchsorted(times, bf["contact_s"], side="right"), times.size - 1)
+    at_contact = bf["raw"][rows, first]
     crush = resp["permanent_crush_m"]
     rebound = v_cg.min(axis=1)
+    spreads = {
+        "permanent_crush_m": stats(crush),
+        "barrier_force_peak_N": stats(peak),
+        "barrier_force_peak_time_s": stats(peak_t),
+        "barrier_impulse_Ns": stats(impulse),
+        "barrier_force_at_contact_N": stats(at_contact),
+        "rebound_velocity_mps": stats(rebound),
+    }
     return {
         "permanent_crush_m": float(np.mean(crush)),
         "barrier_force_peak_N": float(np.mean(peak)),
         "barrier_force_peak_time_s": float(np.mean(peak_t)),
+        "barrier_impulse_Ns": float(np.mean(impulse)),
+        "barrier_force_cfc": BARRIER_CFC,
         "rebound_velocity_mps": float(np.mean(rebound)),
-        "spreads": {
-            "permanent_crush_m": stats(crush),
-            "barrier_force_peak_N": stats(peak),
-            "barrier_force_peak_time_s": stats(peak_t),
-            "rebound_velocity_mps": stats(rebound),
-        },
+        "spreads": spreads,
         "model": fit.label,
         "at_sensor": sensor_predictions(lik, full, rng),
     }

@@ -325,20 +325,36 @@ def write_report(diagnosis, summary: dict, out_dir: Path) -> dict[str, Path]:
             "Posterior of the added physics",
         )
     pred = summary["predicted"]
+    caption = (
+        f"Predictions of the {pred['model']} model; barrier force after "
+        f"CFC{pred.get('barrier_force_cfc', 60)}, as load cells are reported"
+    )
+    spreads = pred["spreads"]
+    if "barrier_force_at_contact_N" in spreads:
+        step = spreads["barrier_force_at_contact_N"]["mean"]
+        peak = spreads["barrier_force_peak_N"]["mean"]
+        if peak > 0 and step >= 0.5 * peak:
+            caption += (
+                f". The force at contact ({step / 1e3:.0f} kN, {100 * step / peak:.0f}% of the "
+                "peak) is the Kelvin damper's c1 v0 step, which no real front shows: where the "
+                "peak sits at contact it is the model's, not the car's (docs/diagnosis.md)"
+            )
     doc.table(
         ["predicted (not recorded)", "mean", "q05", "q95"],
-        [[k, v["mean"], v["q05"], v["q95"]] for k, v in pred["spreads"].items()],
-        f"Predictions of the {pred['model']} model",
+        [[k, v["mean"], v["q05"], v["q95"]] for k, v in spreads.items()],
+        caption,
     )
     for name, block in pred.get("at_sensor", {}).items():
         doc.table(
             ["at the sensor", "mean", "q05", "q95"],
             [[k, v["mean"], v["q05"], v["q95"]] for k, v in block.items() if k != "mass"],
             f"Channel {name} ({block['mass']}): the model plus the discrepancy this recording "
-            "showed, the prediction of the tested car at that sensor (not of a design change). "
-            "The intervals leave the measurement chain out (a data-acquisition delay L adds "
-            "v0 L to the crush), and a peak between two comparison points is rounded low: "
-            "read the peak deceleration off the recording (docs/calibration.md)",
+            "showed, the prediction of the tested car at that sensor (not of a design change), "
+            "advanced by a draw of the data-acquisition chain's delay (0-0.3 ms; a delay L "
+            "adds v0 L to the integrated crush). crush_at_rebound_end_m, the displacement "
+            "when the barrier stops pushing, estimates the permanent crush from above. A peak "
+            "between two comparison points is rounded low: read the peak deceleration off the "
+            "recording (docs/calibration.md)",
         )
     paths.update(write_document(doc, out_dir))
     return paths

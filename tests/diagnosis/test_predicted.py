@@ -1,0 +1,65 @@
+"""The diagnosis' predicted barrier force: CFC60 from before contact, impulse, contact step."""
+
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from bayescrash.diagnosis.run import BARRIER_LEAD_S, barrier_force, predicted_quantities
+from bayescrash.inference.likelihood import CrashLikelihood, LikelihoodConfig
+from bayescrash.inference.observations import observations_from_recording
+from bayescrash.model.crash_model import CrashModel
+from bayescrash.model.vehicle import Vehicle
+from bayescrash.recordings import load_recording
+
+ROOT = Path(__file__).resolve().parents[2]
+REC = ROOT / "data" / "truth" / "calibration" / "cal_000.csv"
+
+
+def likelihood(extensions=()):
+    rec = load_recording(REC)
+    obs = observations_from_recording(rec, None, (-0.02, 0.2))
+    return CrashLikelihood(CrashModel(Vehicle.from_metadata(rec.metadata), extensions), obs,
+                           LikelihoodConfig())  # fmt: skip
+
+
+def theta_for(lik, values):
+    return np.array([[values.get(n, 0.5 if n.startswith("disc_sd") else 0.008)
+                      for n in lik.parameter_names]])  # fmt: skip
+
+
+def test_force_at_contact_is_the_damper_step_and_the_filter_starts_from_zero():
+    lik = likelihood()
+    k1, k2, c1, c2 = 9e5, 6e5, 4e4, 1e4
+    theta = theta_for(lik, {"k1": k1, "k2": k2, "c1": c1, "c2": c2})
+    bf = barrier_force(lik, theta[:, : lik.n_model])
+    v0 = lik.model.vehicle.v0_mps
+    t = bf["times"]
+    assert t[0] == pytest.approx(-BARRIER_LEAD_S)
+    # x1 = 0, x1' = v0 at contact: the Kelvin element pushes c1 v0 at once
+    after = np.searchsorted(t, 0.0, side="right")
+    assert bf["raw"][0, after] == pytest.approx(c1 * v0, rel=0.02)
+    assert np.all(bf["raw"][0, t < -1e-9] == 0.0)
+    # filtered from a zero history: a zero-phase filter meets a step halfway (a
+    # reflection about the contact sample would keep it whole), with a few percent of
+    # pre-ringing 5 ms before it and none at the start of the lead
+    step = c1 * v0
+    assert 0.35 * step < bf["filtered"][0, after] < 0.6 * step
+    assert abs(bf["filtered"][0, np.searchsorted(t, -0.005)]) < 0.05 * step
+    assert abs(bf["filtered"][0, 0]) < 1e-3 * step
+
+
+def test_impulse_is_the_momentum_the_barrier_takes():
+    """With contact separation the wall's impulse is M (v0 + rebound speed of the CG)."""
+    lik = likelihood(("contact_separation",))
+    theta = theta_for(lik, {"k1": 9e5, "k2": 6e5, "c1": 2e4, "c2": 1e4})
+    fit = SimpleNamespace(likelihood=lik, theta_draws=theta, label="contact_separation")
+    pred = predicted_quantities(fit, np.random.default_rng(0))
+    veh = lik.model.vehicle
+    expected = veh.test_mass_kg * (veh.v0_mps - pred["rebound_velocity_mps"])
+    assert pred["barrier_impulse_Ns"] == pytest.approx(expected, rel=2e-3)
+    assert pred["barrier_force_cfc"] == 60
+    step = pred["spreads"]["barrier_force_at_contact_N"]["mean"]
+    assert step == pytest.approx(2e4 * veh.v0_mps, rel=0.02)
+    assert 0.0 < pred["barrier_force_peak_time_s"] < 0.2
