@@ -23,6 +23,7 @@ diagnosis as it is. ``benchmarks/truth_baseline.py`` measured the same quantitie
 plain linear calibration under AR(1).
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/truth_coverage.py [SET_DIR] [--jobs 2]
+        [--channel body:m2 --channel engine:m1]
 
 Results: ``benchmarks/results/truth/truth_coverage.json`` (``--out``); each finished case
 is appended to ``OUT.cases.jsonl`` first, and a rerun skips those (``--fresh`` starts over).
@@ -47,15 +48,19 @@ N_DRAWS = 1000  # posterior draws propagated per recording
 DT_S = 1e-4
 
 
-def predict_one(path: str) -> dict:
-    """Diagnose one recording and return its verdict and the five predictive quantiles."""
+def predict_one(path: str, channels: list[str] | None = None) -> dict:
+    """Diagnose one recording and return its verdict and the five predictive quantiles.
+
+    ``channels`` as the diagnosis takes them (default: the recording's primary channel);
+    the first one is the sensor the at-sensor quantities are scored at.
+    """
     from bayescrash.diagnosis.run import barrier_force, diagnose_recording
     from bayescrash.propagation.propagate import propagate
     from bayescrash.propagation.sensor import sensor_kinematics, sensor_metrics
 
     warnings.simplefilter("ignore")
     start = time.perf_counter()
-    d = diagnose_recording(path, seed=0)
+    d = diagnose_recording(path, channels=channels, seed=0)
     fit = d.ranking.final
     lik = fit.likelihood
     draws = fit.theta_draws if fit.theta_draws is not None else fit.theta_map[None, :]
@@ -166,6 +171,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--limit", type=int, default=None, help="only the first N recordings")
     parser.add_argument(
+        "--channel",
+        action="append",
+        default=None,
+        help="channel of the diagnosis, repeatable (e.g. body:m2 engine:m1; the first is "
+        "scored at the sensor); default the recording's primary channel",
+    )
+    parser.add_argument(
         "--fresh",
         action="store_true",
         help="forget the cases scored before (OUT.cases.jsonl)",
@@ -191,7 +203,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{len(paths) - len(todo)} cases already scored in {parts}", file=sys.stderr)
     parts.parent.mkdir(parents=True, exist_ok=True)
     with ProcessPoolExecutor(args.jobs) as pool:
-        futures = [pool.submit(predict_one, str(p)) for p in todo]
+        futures = [pool.submit(predict_one, str(p), args.channel) for p in todo]
         for k, fut in enumerate(as_completed(futures), 1):
             row = fut.result()
             with parts.open("a") as fh:
@@ -202,7 +214,8 @@ def main(argv: list[str] | None = None) -> int:
     rows = [done[p.stem] for p in paths]
     result = {
         "generated_by": f"python benchmarks/truth_coverage.py {args.set_dir} "
-        f"({time.strftime('%Y-%m-%d')}, seed 0, default diagnosis)",
+        + "".join(f"--channel {c} " for c in args.channel or ())
+        + f"({time.strftime('%Y-%m-%d')}, seed 0, default diagnosis)",
         **score(rows, args.set_dir),
         "at_sensor": {
             k: v for k, v in score(rows, args.set_dir, "sensor").items()
