@@ -181,16 +181,17 @@ def predicted_quantiles(met: dict[str, np.ndarray]) -> dict[str, dict | None]:
         "olc_mps2": met["olc_mps2"],
         "peak_compartment_decel_mps2": -met["peak_accel_m2_mps2"],
     }
-    out = {}
-    for q, x in values.items():
-        x = np.asarray(x, dtype=float)
-        x = x[np.isfinite(x)]
-        out[q] = (
-            {"q05": float(np.quantile(x, 0.05)), "q50": float(np.quantile(x, 0.5)),
-             "q95": float(np.quantile(x, 0.95)), "n_finite": int(x.size)}
-            if x.size else None
-        )  # fmt: skip
-    return out
+    return {q: quantiles(x) for q, x in values.items()}
+
+
+def quantiles(x: np.ndarray) -> dict | None:
+    """5/50/95 % quantiles of the finite values of ``x`` and their count (None if none)."""
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    if not x.size:
+        return None
+    q05, q50, q95 = (float(v) for v in np.quantile(x, [0.05, 0.5, 0.95]))
+    return {"q05": q05, "q50": q50, "q95": q95, "n_finite": int(x.size)}
 
 
 def score_calibration(rows: list[dict]) -> dict:

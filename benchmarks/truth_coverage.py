@@ -40,7 +40,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
-from truth_baseline import HORIZON_S, QUANTITIES, predicted_quantiles
+from truth_baseline import HORIZON_S, QUANTITIES, predicted_quantiles, quantiles
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_SET = ROOT / "data" / "truth" / "calibration"
@@ -83,8 +83,8 @@ def predict_one(path: str, channels: list[str] | None = None) -> dict:
     bf = barrier_force(lik, theta)
     force = bf["filtered"]
     barrier = {
-        "peak_N": _quantiles(force.max(axis=1)),
-        "peak_time_s": _quantiles(bf["times"][force.argmax(axis=1)]),
+        "peak_N": quantiles(force.max(axis=1)),
+        "peak_time_s": quantiles(bf["times"][force.argmax(axis=1)]),
     }
     out = {
         "name": Path(path).stem,
@@ -96,11 +96,6 @@ def predict_one(path: str, channels: list[str] | None = None) -> dict:
     }
     return {**out, **predicted_quantiles(met), "sensor": corrected, "barrier": barrier,
             "channel_mass": lik.channels[0].obs.mass}  # fmt: skip
-
-
-def _quantiles(x: np.ndarray) -> dict:
-    x = np.asarray(x, dtype=float)
-    return {f"q{round(100 * p):02d}": float(np.quantile(x, p)) for p in (0.05, 0.5, 0.95)}
 
 
 def truth_barrier(set_dir: Path, name: str) -> dict:
