@@ -45,9 +45,10 @@ CHAIN_DELAY_S: tuple[float, float] = (0.0, 3.0e-4)
 #: sample grid: a third of the prior median time scale (8 ms; the acceleration
 #: discrepancy correlates over about 3.6 ms, disc_time / sqrt(5)).
 DISCREPANCY_STEP_S = 1e-3
-#: Latest time (s, recording clock) searched for the end of the rebound (the most negative
-#: velocity): the diagnosis window's end, after which the discrepancy is unconditioned
-#: and its integral wanders.
+#: Latest time (s, recording clock) searched for the end of the rebound, the most negative
+#: velocity at which ``crush_at_rebound_end_m`` is read: the diagnosis window's end, after
+#: which the discrepancy is unconditioned and its integral wanders (the crush would be
+#: read where the wandering velocity is lowest, up to 0.1 s x 2.5 m/s later).
 REBOUND_SEARCH_END_S = 0.2
 #: Draws conditioned at once (bounds memory: batch x g x g doubles).
 BATCH = 16
@@ -246,14 +247,13 @@ def sensor_metrics(
 
     - ``peak_decel_mps2``: largest filtered deceleration, ``max(-a)`` (positive);
     - ``dynamic_crush_m``: largest displacement since first contact;
-    - ``rebound_velocity_mps``: largest rearward speed up to ``rebound_end_s``,
-      ``max(0, -min v)``;
+    - ``rebound_velocity_mps``: largest rearward speed, ``max(0, -min v)``;
     - ``olc_mps2``: Euro NCAP OLC of the velocity and displacement from contact
       (NaN when the record ends first);
     - ``time_zero_velocity_s``: first time the velocity reaches zero (recording clock;
       NaN if it does not);
     - ``crush_at_rebound_end_m``: displacement since contact when the velocity is most
-      negative, i.e. when the barrier stops pushing the car back. The front has
+      negative up to ``rebound_end_s``, i.e. when the barrier stops pushing the car back. The front has
       unloaded to (nearly) zero force there, so this estimates the permanent crush
       from the acceleration alone, from above: the front can still spring back after
       it leaves the barrier (Huang, *Vehicle Crash Mechanics*, 2002: static crush =
@@ -271,11 +271,10 @@ def sensor_metrics(
     searched = kin.times[idx] <= max(rebound_end_s, kin.times[kin.contact_index.max()])
     v_searched = np.where(searched, v, np.inf)
     rebound_end = np.argmin(v_searched, axis=1)
-    v_min = v[np.arange(n_draws), rebound_end]
     return {
         "peak_decel_mps2": np.max(-kin.accel, axis=1),
         "dynamic_crush_m": np.max(x, axis=1),
-        "rebound_velocity_mps": np.maximum(0.0, -v_min),
+        "rebound_velocity_mps": np.maximum(0.0, -np.min(v, axis=1)),
         "olc_mps2": olc_from_kinematics(v, x, kin.dt, kin.v0)["olc_mps2"],
         "time_zero_velocity_s": t_zero,
         "crush_at_rebound_end_m": x[np.arange(n_draws), rebound_end],

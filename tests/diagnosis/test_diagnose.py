@@ -57,6 +57,7 @@ def test_json_schema(separation_diagnosis):
         "permanent_crush_m",
         "barrier_force_peak_N",
         "barrier_force_peak_time_s",
+        "barrier_impulse_Ns",
     }
     for w in d["mismatch_windows"]:
         assert w["start_s"] <= w["end_s"] and isinstance(w["phase"], str)
@@ -139,6 +140,13 @@ def test_report_says_how_each_posterior_was_sampled(separation_diagnosis, tmp_pa
     assert rows and rows[0].split(" | ")[1:3] == [str(base["n_steps"]), base["stopped_by"]]
     assert ("did NOT CONVERGE" in md) == (not summary["converged"])
     assert "Channel acc_m2 (m2): the model plus the discrepancy" in md
+    # the damper's contact step is named when it is half the peak or more (here c1 v0
+    # = 1.36 MN at contact, the data's linear pulse)
+    spreads = summary["predicted"]["spreads"]
+    step = spreads["barrier_force_at_contact_N"]["mean"]
+    assert step == pytest.approx(BASE[2] * 15.6, rel=0.25)
+    named = step >= 0.5 * spreads["barrier_force_peak_N"]["mean"]
+    assert named and "the Kelvin damper's c1 v0 step" in md
 
 
 def test_cli_bad_input(tmp_path, capsys):
