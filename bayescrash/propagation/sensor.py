@@ -253,11 +253,11 @@ def sensor_metrics(
     - ``time_zero_velocity_s``: first time the velocity reaches zero (recording clock;
       NaN if it does not);
     - ``crush_at_rebound_end_m``: displacement since contact when the velocity is most
-      negative up to ``rebound_end_s``, i.e. when the barrier stops pushing the car back. The front has
-      unloaded to (nearly) zero force there, so this estimates the permanent crush
-      from the acceleration alone, from above: the front can still spring back after
-      it leaves the barrier (Huang, *Vehicle Crash Mechanics*, 2002: static crush =
-      dynamic crush minus rebound).
+      negative up to ``rebound_end_s``, i.e. when the barrier stops pushing the car
+      back. The front has unloaded to (nearly) zero force there, so this estimates the
+      permanent crush from the acceleration alone, from above: the front can still
+      spring back after it leaves the barrier (Huang, *Vehicle Crash Mechanics*, 2002:
+      static crush = dynamic crush minus rebound).
     """
     n_draws, n = kin.accel.shape
     span = n - int(kin.contact_index.max())
