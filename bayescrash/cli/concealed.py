@@ -30,6 +30,14 @@ def add_options(group) -> None:
         help="skip the greedy second step (implies --short-final; fastest)",
     )
     group.add_argument(
+        "--channels",
+        choices=("all", "primary"),
+        default="all",
+        help="diagnose on every accelerometer the sidecar's sensor_mass table maps to a "
+        "mass (default; a recording with one mass for all channels uses its primary "
+        "accelerometer) or on the primary accelerometer only (faster, sees less)",
+    )
+    group.add_argument(
         "--short-final",
         action="store_true",
         help="sample each final model with the short scoring run (750 steps) instead of "
@@ -68,6 +76,7 @@ def execute(args, parser=None) -> int:
         args.limit,
         greedy=not args.first_step_only,
         refine=not (args.first_step_only or args.short_final),
+        channels=args.channels,
     )
     from bayescrash.report.concealed import write_concealed_report
 

@@ -18,9 +18,34 @@ from bayescrash.model.physics import BUILTIN_EXTENSIONS
 LABELS: tuple[str, ...] = ("none", *BUILTIN_EXTENSIONS)
 
 
-def _diagnose_one(args: tuple[str, int, bool, bool]) -> dict:
+#: Channel selections of the study: the recording's primary accelerometer, or every
+#: accelerometer its sidecar assigns to a mass.
+CHANNEL_SELECTIONS: tuple[str, ...] = ("all", "primary")
+
+
+def mapped_channels(path: str | Path) -> list[str] | None:
+    """Every acceleration channel the sidecar's ``sensor_mass`` table assigns a mass.
+
+    Returns choices such as ``["body:m2", "engine:m1"]``, or None (the primary
+    accelerometer) when the sidecar gives one mass for every channel.
+    """
+    from bayescrash.recordings import load_recording
+
+    rec = load_recording(path)
+    table = rec.metadata.sensor_mass
+    if isinstance(table, str):
+        return None
+    chosen = [
+        f"{c.id}:{table[c.id]}"
+        for c in rec.channels.values()
+        if c.quantity == "acceleration" and c.id in table
+    ]
+    return chosen or None
+
+
+def _diagnose_one(args: tuple[str, int, bool, bool, str]) -> dict:
     """Diagnose one recording (runs in a worker process); returns a flat result."""
-    path, seed, greedy, refine = args
+    path, seed, greedy, refine, selection = args
     import warnings
 
     from bayescrash.diagnosis.run import diagnose_recording
@@ -29,7 +54,10 @@ def _diagnose_one(args: tuple[str, int, bool, bool]) -> dict:
     warnings.simplefilter("ignore")
     start = time.perf_counter()
     try:
-        result = diagnose_recording(path, seed=seed, greedy=greedy, refine=refine)
+        channels = mapped_channels(path) if selection == "all" else None
+        result = diagnose_recording(
+            path, channels=channels, seed=seed, greedy=greedy, refine=refine
+        )
     except Exception as exc:  # one failed recording is scored as a miss; the rest go on
         summary = {"verdict": "error", "mechanisms": [], "candidates": [],
                    "error": f"{type(exc).__name__}: {exc}"}  # fmt: skip
@@ -193,12 +221,16 @@ def run_concealed(
     limit: int | None,
     greedy: bool = True,
     refine: bool = True,
+    channels: str = "all",
 ) -> dict:
     """Diagnose every scorable recording in ``data_dir``; write the scores into ``out_dir``.
 
     ``greedy`` and ``refine`` are passed to
     :func:`~bayescrash.diagnosis.run.diagnose_recording` (the second step; the final
     model's posterior sampled with the long caps, else with the scoring caps).
+    ``channels`` is one of :data:`CHANNEL_SELECTIONS`: ``"all"`` diagnoses each
+    recording on every accelerometer its sidecar maps to a mass
+    (:func:`mapped_channels`), ``"primary"`` on its primary accelerometer only.
 
     A recording is scorable when ``NAME.csv`` has its sidecar ``NAME.json`` and its
     truth file ``NAME.truth.json`` (read only for scoring, after every diagnosis).
@@ -215,7 +247,11 @@ def run_concealed(
         raise BayescrashInputError(
             f"no scorable recordings in {data_dir} (NAME.csv with NAME.json and NAME.truth.json)"
         )
-    tasks = [(str(p), seed, greedy, refine) for p in paths]
+    if channels not in CHANNEL_SELECTIONS:
+        raise BayescrashInputError(
+            f"channels must be one of {', '.join(CHANNEL_SELECTIONS)}, got {channels!r}"
+        )
+    tasks = [(str(p), seed, greedy, refine, channels) for p in paths]
     start = time.perf_counter()
     out_dir.mkdir(parents=True, exist_ok=True)
     log = out_dir / "diagnoses.jsonl"  # one line per finished recording, as they finish
@@ -225,8 +261,10 @@ def run_concealed(
             results = list(_progress(pool.map(_diagnose_one, tasks), len(tasks), log))
     else:
         results = list(_progress(map(_diagnose_one, tasks), len(tasks), log))
-    mode = ("greedy step" if greedy else "first step only") + (
-        ", full-length final posteriors" if refine else ", short final posteriors"
+    mode = (
+        ("greedy step" if greedy else "first step only")
+        + (", full-length final posteriors" if refine else ", short final posteriors")
+        + (", every mapped accelerometer" if channels == "all" else ", primary accelerometer")
     )
     return write_scores(
         results, data_dir, out_dir, {"wall_s": time.perf_counter() - start, "mode": mode}

@@ -107,7 +107,7 @@ def test_a_failed_diagnosis_is_a_listed_miss(set_dir, monkeypatch):
         raise RuntimeError("no finite start")
 
     monkeypatch.setattr(run, "diagnose_recording", broken)
-    failed = concealed._diagnose_one((str(set_dir / "ts_cs.csv"), 0, False, False))
+    failed = concealed._diagnose_one((str(set_dir / "ts_cs.csv"), 0, False, False, "primary"))
     assert failed["summary"]["verdict"] == "error"
     ok = {"name": "old_pu", "summary": _summary("plastic_unloading", ["plastic_unloading"])}
     s = score([ok, failed], set_dir)
@@ -116,3 +116,31 @@ def test_a_failed_diagnosis_is_a_listed_miss(set_dir, monkeypatch):
         {"name": "ts_cs", "truth": "contact_separation", "error": "RuntimeError: no finite start"}
     ]
     assert sum(sum(row.values()) for row in s["confusion"].values()) == 1
+
+
+def _write_csv(folder, name, sensor_mass):
+    """A two-channel CSV recording with a hand-written sidecar (no generator)."""
+    rows = ["time_s,accel_g:body,accel_g:engine,accel_g:spare"]
+    rows += [f"{-0.01 + 0.001 * i:.4f},0.0,0.0,0.0" for i in range(40)]
+    (folder / f"{name}.csv").write_text("\n".join(rows) + "\n")
+    side = {"test_mass_kg": 1500.0, "impact_speed_kmh": 56.0, "sensor_mass": sensor_mass}
+    (folder / f"{name}.json").write_text(json.dumps(side))
+    return folder / f"{name}.csv"
+
+
+def test_mapped_channels_lists_the_accelerometers_the_sidecar_assigns(tmp_path):
+    from bayescrash.diagnosis.concealed import mapped_channels
+
+    table = _write_csv(tmp_path, "pair", {"body": "m2", "engine": "m1"})
+    assert mapped_channels(table) == ["body:m2", "engine:m1"]  # the spare has no mass
+    single = _write_csv(tmp_path, "single", "m2")
+    assert mapped_channels(single) is None  # one mass for all: the primary channel
+
+
+def test_run_concealed_rejects_an_unknown_channel_selection(set_dir, tmp_path):
+    from bayescrash.diagnosis.concealed import run_concealed
+    from bayescrash.errors import BayescrashInputError
+
+    _write_csv(set_dir, "ts_cs", {"body": "m2"})
+    with pytest.raises(BayescrashInputError, match="channels must be one of"):
+        run_concealed(set_dir, tmp_path / "out", 0, 1, None, channels="both")
