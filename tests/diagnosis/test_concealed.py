@@ -8,6 +8,7 @@ import json
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from bayescrash.model.physics import BUILTIN_EXTENSIONS
@@ -110,9 +111,24 @@ def test_generator_is_deterministic(tmp_path):
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
 
 
+#: Fields of a truth file that an optimizer computes (the paper's least-squares fit
+#: of the recording): their last digits depend on the machine's floating point and
+#: BLAS, so they are compared to 1e-6 relative, everything else exactly.
+OPTIMIZER_FIELDS = ("ls_fit", "ls_rmse_mps2", "ls_rmse_noise_ratio")
+
+
 def test_committed_set_regenerates_first_recording(tmp_path):
     module = _load_script()
     module.generate(tmp_path, limit=1)
-    for suffix in (".csv", ".json", ".truth.json"):
+    for suffix in (".csv", ".json"):
         name = f"concealed_000{suffix}"
         assert (tmp_path / name).read_bytes() == (FOLDER / name).read_bytes(), name
+    made = json.loads((tmp_path / "concealed_000.truth.json").read_text())
+    kept = json.loads((FOLDER / "concealed_000.truth.json").read_text())
+    for key in OPTIMIZER_FIELDS:
+        got, want = made.pop(key), kept.pop(key)
+        if isinstance(want, dict):
+            assert got.keys() == want.keys()
+            got, want = [got[k] for k in want], list(want.values())
+        np.testing.assert_allclose(got, want, rtol=1e-6, err_msg=key)
+    assert made == kept
