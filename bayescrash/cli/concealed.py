@@ -11,6 +11,7 @@ import os
 from pathlib import Path
 
 from bayescrash.cli import runner
+from bayescrash.diagnosis.concealed import CHANNEL_SELECTIONS
 
 #: The study name that selects this command under ``bayescrash study``.
 NAME = "concealed"
@@ -31,7 +32,7 @@ def add_options(group) -> None:
     )
     group.add_argument(
         "--channels",
-        choices=("all", "primary"),
+        choices=CHANNEL_SELECTIONS,
         default="all",
         help="diagnose on every accelerometer the sidecar's sensor_mass table maps to a "
         "mass (default; a recording with one mass for all channels uses its primary "
