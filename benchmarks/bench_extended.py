@@ -8,6 +8,12 @@ state), one trajectory at a time. Both produce a1 and a2 on 3,500 samples.
 
 Target (issue 3): at least 100x faster per trajectory, batched.
 
+It then prints the cost of each registered force law alone (ns per internal RK4 step,
+18 sets at the paper's design, the batch a sampler's half-ensemble passes) against the
+same kernel with the paper's linear elements: a law that costs more than twice the
+linear elements is flagged (the bottoming-out law's branch once cost 4x, a quarter of
+every diagnosis that chose it; docs/fleet.md#where-one-diagnosis-spends-its-time).
+
 Usage: python benchmarks/bench_extended.py [--sets 1000] [--reference-sets 20]
 """
 
@@ -21,6 +27,8 @@ import scipy.integrate
 from results_io import write_result
 
 from bayescrash.model.crash_model import CrashModel
+from bayescrash.model.physics.base import get_extension, registered_names
+from bayescrash.model.solvers.nonlinear import simulate_extended
 from bayescrash.model.vehicle import Vehicle
 from bayescrash.signal.grid import TimeGrid
 
@@ -50,6 +58,37 @@ def reference_trajectory(theta: np.ndarray, grid: TimeGrid) -> np.ndarray:
     return np.concatenate([np.zeros((2, t.size - tc.size)), acc], axis=1)
 
 
+def _ns_per_step(model: CrashModel, theta: np.ndarray, grid: TimeGrid, repeats: int = 15) -> float:
+    """Best-of-``repeats`` wall time of the RK4 kernel per set and internal step (ns)."""
+    simulate_extended(model, theta[:1], grid, ("a1",))  # compile / load the cache
+    best = np.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        simulate_extended(model, theta, grid, ("a1",))
+        best = min(best, time.perf_counter() - start)
+    return best / theta.shape[0] / (grid.n_samples - grid.first_contact_index()) * 1e9
+
+
+def per_extension_cost(n_sets: int = 18) -> dict[str, float]:
+    """ns per internal step of each force law alone and of the linear elements ("linear").
+
+    Parameters at the paper's design, each extension's parameters at their prior medians
+    (of 2,001 draws, seed 0), where the laws are active.
+    """
+    rng = np.random.default_rng(0)
+    grid = TimeGrid(-0.01, 1e-4, 2601)
+    base = MEANS[:4]
+    costs = {"linear": _ns_per_step(CrashModel(VEHICLE), np.tile(base, (n_sets, 1)), grid)}
+    for name in registered_names():
+        ext = get_extension(name)
+        if not ext.has_force_law():
+            continue
+        extra = [float(np.median(spec.prior.sample(rng, 2001))) for spec in ext.parameters]
+        theta = np.tile(np.concatenate([base, extra]), (n_sets, 1))
+        costs[name] = _ns_per_step(CrashModel(VEHICLE, [name]), theta, grid)
+    return costs
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sets", type=int, default=1000)
@@ -76,6 +115,12 @@ def main() -> None:
     print(f"{'scipy solve_ivp RK45 rtol=1e-6':<40}{per_ref * 1e6:>14.1f}{per_ref / per_ours:>8.1f}")
     print(f"max |a1 difference| / peak (RK45 at rtol=1e-6 is the looser one): {err:.1e}")
     print("target >= 100x:", "MET" if per_ref / per_ours >= 100 else "NOT MET")
+    costs = per_extension_cost()
+    print(f"\n{'force law alone (18 sets)':<40}{'ns/step':>14}{'x linear':>10}")
+    for name, ns in costs.items():
+        ratio = ns / costs["linear"]
+        flag = "  <- more than 2x the linear elements" if ratio > 2.0 else ""
+        print(f"{name:<40}{ns:>14.1f}{ratio:>10.2f}{flag}")
     write_result(
         "extended",
         "`bench_extended.py`: paper + plastic unloading + contact separation, batched RK4",
@@ -83,7 +128,12 @@ def main() -> None:
         f"solve_ivp RK45 rtol=1e-6, same force laws: {per_ref * 1e6:,.0f} us",
         f"x{per_ref / per_ours:.0f}",
         ">= 100x",
-        {"ours_s": per_ours, "reference_s": per_ref, "max_rel_diff": float(err)},
+        {
+            "ours_s": per_ours,
+            "reference_s": per_ref,
+            "max_rel_diff": float(err),
+            "ns_per_step_alone": costs,
+        },
     )
 
 

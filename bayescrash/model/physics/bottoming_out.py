@@ -16,9 +16,7 @@ from bayescrash.model.priors import LogNormal
 def link_hook(fs, fd, x, v, h, ho, p, po, commit):  # pragma: no cover - jit
     """Add the bottoming spring on the closure beyond the gap."""
     gap, ratio = p[po], p[po + 1]
-    if x > gap:
-        fs += ratio * p[1] * (x - gap)
-    return fs, fd
+    return fs + ratio * p[1] * max(x - gap, 0.0), fd
 
 
 @register
