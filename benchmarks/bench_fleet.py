@@ -8,7 +8,11 @@ wall time includes starting the cluster (a real run pays it too); the sum of the
 tasks' own wall times is printed beside it. On a machine shared with other work
 the ratio is pessimistic: the load average at the start is recorded.
 
-Usage: python benchmarks/bench_fleet.py [N_TESTS] [MAX_STEPS]   (defaults 10, 600)
+The default fleet is 20 tests: at about 2.5 s per quick calibration, 10 tests on two
+workers last about 20 s, of which the 3-4 s cluster start is a fifth (x1.67 with it,
+x1.84 without, 2026-12-20); a real fleet of hundreds amortises it.
+
+Usage: python benchmarks/bench_fleet.py [N_TESTS] [MAX_STEPS]   (defaults 20, 600)
 """
 
 from __future__ import annotations
@@ -64,7 +68,7 @@ def measure(inputs: Path, out: Path, workers: int, options: dict) -> dict:
 
 
 def main() -> None:
-    n = int(sys.argv[1]) if len(sys.argv) > 1 else 10
+    n = int(sys.argv[1]) if len(sys.argv) > 1 else 20
     steps = int(sys.argv[2]) if len(sys.argv) > 2 else 600
     options = {"quick": True, "max_steps": steps, "max_wall_s": 20.0}
     load = os.getloadavg()[0]
