@@ -41,8 +41,8 @@ def add_options(group) -> None:
     group.add_argument(
         "--short-final",
         action="store_true",
-        help="sample each final model with the short scoring run (750 steps) instead of "
-        "2400: verdicts are the same, the final posteriors coarser",
+        help="sample each reported model with the short scoring run (750 steps) instead of "
+        "2400: verdicts are the same, the reported posteriors coarser",
     )
 
 
@@ -65,6 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
 def execute(args, parser=None) -> int:
     """Run the scoring; prints the confusion matrix."""
     from bayescrash.diagnosis.concealed import confusion_markdown, run_concealed
+    from bayescrash.diagnosis.fitting import SCORING_SETTINGS
 
     set_dir = args.set_dir or DEFAULT_SET
     out = args.out or Path("reports") / NAME
@@ -76,7 +77,7 @@ def execute(args, parser=None) -> int:
         args.jobs,
         args.limit,
         greedy=not args.first_step_only,
-        refine=not (args.first_step_only or args.short_final),
+        posterior=SCORING_SETTINGS if (args.first_step_only or args.short_final) else None,
         channels=args.channels,
     )
     from bayescrash.report.concealed import write_concealed_report

@@ -26,6 +26,8 @@ examples:
   python -m bayescrash.diagnose data/concealed/concealed_001.csv
   python -m bayescrash.diagnose ../shared/nhtsa/v10146 --channel 95:m1 --channel 93:m2
   python -m bayescrash.diagnose my_test.csv --out reports/my_test --seed 3
+  python -m bayescrash.diagnose ../shared/nhtsa/v10146 --channel 95:m1 --channel 93:m2 \
+      --final-steps 6000     # for a design review: run the reported model to convergence
 
 The verdict, located windows, candidate ranking, fitted parameters and predictions
 go to DIR/diagnosis.json (schema in docs/conventions.md); DIR/report.html and report.md
@@ -50,9 +52,33 @@ def build_parser() -> argparse.ArgumentParser:
         help="output folder (default reports/diagnose/<recording name>)",
     )
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument(
+        "--final-steps",
+        type=int,
+        default=None,
+        metavar="N",
+        help="cap on the reported model's emcee run (default 2400; at least 800). The run "
+        "stops earlier once the convergence rule holds; the default often stops at the "
+        "cap (the verdict does not depend on it, the intervals do): v10146 converges at "
+        "4,400 steps",
+    )
     add_evidence_options(parser)
     parser.add_argument("--no-report", action="store_true", help="write only diagnosis.json")
     return parser
+
+
+def final_caps(max_steps: int):
+    """:data:`~bayescrash.diagnosis.run.POSTERIOR_SETTINGS` with another step cap."""
+    from dataclasses import replace
+
+    from bayescrash.diagnosis.run import POSTERIOR_SETTINGS
+
+    if max_steps < POSTERIOR_SETTINGS.min_steps:
+        raise BayescrashInputError(
+            f"--final-steps must be at least {POSTERIOR_SETTINGS.min_steps} (the run's first "
+            f"convergence check), got {max_steps}"
+        )
+    return replace(POSTERIOR_SETTINGS, max_steps=max_steps)
 
 
 def execute(args: argparse.Namespace, parser=None) -> int:
@@ -65,6 +91,7 @@ def execute(args: argparse.Namespace, parser=None) -> int:
     out = args.out or Path("reports") / "diagnose" / path.stem
     if not path.exists():
         raise BayescrashInputError(f"recording not found: {path}")
+    caps = {} if args.final_steps is None else {"posterior": final_caps(args.final_steps)}
     folder = runner.output(out, args, [path])
     result = diagnose_recording(
         path,
@@ -72,6 +99,7 @@ def execute(args: argparse.Namespace, parser=None) -> int:
         seed=args.seed,
         config=likelihood_config(args),
         progress=runner.progress,
+        **caps,
     )
     summary = to_jsonable(result.to_json())
     (folder.stage / "diagnosis.json").write_text(json.dumps(summary, indent=2) + "\n")

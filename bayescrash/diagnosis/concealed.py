@@ -11,9 +11,13 @@ import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from bayescrash.errors import BayescrashInputError
 from bayescrash.model.physics import BUILTIN_EXTENSIONS
+
+if TYPE_CHECKING:
+    from bayescrash.inference.sampler import SamplerSettings
 
 LABELS: tuple[str, ...] = ("none", *BUILTIN_EXTENSIONS)
 
@@ -43,9 +47,9 @@ def mapped_channels(path: str | Path) -> list[str] | None:
     return chosen or None
 
 
-def _diagnose_one(args: tuple[str, int, bool, bool, str]) -> dict:
+def _diagnose_one(args: tuple[str, int, bool, SamplerSettings | None, str]) -> dict:
     """Diagnose one recording (runs in a worker process); returns a flat result."""
-    path, seed, greedy, refine, selection = args
+    path, seed, greedy, posterior, selection = args
     import warnings
 
     from bayescrash.diagnosis.run import diagnose_recording
@@ -55,9 +59,8 @@ def _diagnose_one(args: tuple[str, int, bool, bool, str]) -> dict:
     start = time.perf_counter()
     try:
         channels = mapped_channels(path) if selection == "all" else None
-        result = diagnose_recording(
-            path, channels=channels, seed=seed, greedy=greedy, refine=refine
-        )
+        caps = {} if posterior is None else {"posterior": posterior}
+        result = diagnose_recording(path, channels=channels, seed=seed, greedy=greedy, **caps)
     except Exception as exc:  # one failed recording is scored as a miss; the rest go on
         summary = {"verdict": "error", "mechanisms": [], "candidates": [],
                    "error": f"{type(exc).__name__}: {exc}"}  # fmt: skip
@@ -220,14 +223,15 @@ def run_concealed(
     jobs: int,
     limit: int | None,
     greedy: bool = True,
-    refine: bool = True,
+    posterior: SamplerSettings | None = None,
     channels: str = "all",
 ) -> dict:
     """Diagnose every scorable recording in ``data_dir``; write the scores into ``out_dir``.
 
-    ``greedy`` and ``refine`` are passed to
-    :func:`~bayescrash.diagnosis.run.diagnose_recording` (the second step; the final
-    model's posterior sampled with the long caps, else with the scoring caps).
+    ``greedy`` and ``posterior`` are passed to
+    :func:`~bayescrash.diagnosis.run.diagnose_recording` (the second step; the caps of
+    the reported model's run: None for the default long ones, ``--short-final`` passes
+    the scoring caps).
     ``channels`` is one of :data:`CHANNEL_SELECTIONS`: ``"all"`` diagnoses each
     recording on every accelerometer its sidecar maps to a mass
     (:func:`mapped_channels`), ``"primary"`` on its primary accelerometer only.
@@ -251,7 +255,7 @@ def run_concealed(
         raise BayescrashInputError(
             f"channels must be one of {', '.join(CHANNEL_SELECTIONS)}, got {channels!r}"
         )
-    tasks = [(str(p), seed, greedy, refine, channels) for p in paths]
+    tasks = [(str(p), seed, greedy, posterior, channels) for p in paths]
     start = time.perf_counter()
     out_dir.mkdir(parents=True, exist_ok=True)
     log = out_dir / "diagnoses.jsonl"  # one line per finished recording, as they finish
@@ -263,7 +267,11 @@ def run_concealed(
         results = list(_progress(map(_diagnose_one, tasks), len(tasks), log))
     mode = (
         ("greedy step" if greedy else "first step only")
-        + (", full-length final posteriors" if refine else ", short final posteriors")
+        + (
+            ", full-length reported posteriors"
+            if posterior is None
+            else f", reported posteriors capped at {posterior.max_steps} steps"
+        )
         + (", every mapped accelerometer" if channels == "all" else ", primary accelerometer")
     )
     return write_scores(

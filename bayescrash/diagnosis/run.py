@@ -15,7 +15,6 @@ import numpy as np
 
 from bayescrash.diagnosis import checks
 from bayescrash.diagnosis.fitting import (
-    SCORING_SETTINGS,
     CandidateFit,
     elpd_difference,
     sample_and_score,
@@ -295,7 +294,7 @@ def diagnose_recording(
     config: LikelihoodConfig | None = None,
     progress: Callable[[str], None] = lambda _: None,
     greedy: bool = True,
-    refine: bool = True,
+    posterior: SamplerSettings = POSTERIOR_SETTINGS,
 ) -> Diagnosis:
     """Diagnose one recording (see the package docs, docs/diagnosis.md).
 
@@ -320,18 +319,21 @@ def diagnose_recording(
         Receives one-line progress messages.
     greedy : bool
         Try a second mechanism on top of the first.
-    refine : bool
-        Sample the final model's posterior with :data:`POSTERIOR_SETTINGS` (else with
-        the shorter scoring caps, as the concealed study's ``--short-final`` does).
+    posterior : SamplerSettings
+        Caps of the reported model's run (the final model, or the baseline when the
+        verdict is ``none``): default :data:`POSTERIOR_SETTINGS`; the concealed study's
+        ``--short-final`` passes the scoring caps
+        (:data:`~bayescrash.diagnosis.fitting.SCORING_SETTINGS`), ``diagnose
+        --final-steps`` a longer cap.
     """
     with single_threaded_blas():  # small matrices: threads only contend
         return _diagnose(
-            recording, channels, seed, rule, candidates, window, config, progress, greedy, refine
+            recording, channels, seed, rule, candidates, window, config, progress, greedy, posterior
         )
 
 
 def _diagnose(
-    recording, channels, seed, rule, candidates, window, config, progress, greedy, refine
+    recording, channels, seed, rule, candidates, window, config, progress, greedy, posterior
 ) -> Diagnosis:
     start = time.perf_counter()
     rule = rule or DecisionRule()
@@ -339,12 +341,11 @@ def _diagnose(
     rng = np.random.default_rng(seed)
     rec, make_fit, crush = recording_fitter(recording, channels, window, config, rng)
     ranking = rank_mechanisms(
-        make_fit, candidates, rng, rule, progress=progress, baseline_settings=POSTERIOR_SETTINGS
+        make_fit, candidates, rng, rule, progress=progress, baseline_settings=posterior
     )
     if ranking.final is not ranking.baseline:
         progress(f"sampling the posterior of {ranking.final.label} (MCMC + PSIS-LOO)")
-        settings = POSTERIOR_SETTINGS if refine else SCORING_SETTINGS
-        ranking.final = sample_and_score(ranking.final, rng, settings)
+        ranking.final = sample_and_score(ranking.final, rng, posterior)
     progress("locating the mismatch")
     phases = checks.model_phases(ranking.baseline)
     ch = ranking.baseline.likelihood.channels[0]

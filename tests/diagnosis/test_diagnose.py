@@ -30,7 +30,7 @@ def separation_diagnosis():
         model, BASE, np.random.default_rng(5), masses=("m2",), noise_fraction=0.03, n_samples=2000
     )
     return diagnose_recording(
-        rec, seed=1, candidates=("contact_separation", "time_offset"), refine=False
+        rec, seed=1, candidates=("contact_separation", "time_offset"), posterior=SCORING_SETTINGS
     )
 
 
@@ -176,6 +176,22 @@ def test_cli_writes_json(tmp_path, capsys):
     assert ("NOT CONVERGED" in capsys.readouterr().out) == (not d["converged"])
 
 
+def test_cli_final_steps_caps_the_reported_run(tmp_path, capsys):
+    model = CrashModel(Vehicle(400.0, 1200.0, 15.6))
+    rec = synthetic_recording(
+        model, BASE, np.random.default_rng(2), masses=("m2",), noise_fraction=0.03, n_samples=1500
+    )
+    csv, _ = write_recording_csv(rec, tmp_path / "clean.csv")
+    assert main([str(csv), "--final-steps", "100", "--no-report"]) == 2
+    assert "--final-steps must be at least 800" in capsys.readouterr().err
+    out = tmp_path / "out"
+    assert main([str(csv), "--out", str(out), "--no-report", "--final-steps", "900"]) == 0
+    d = json.loads((out / "diagnosis.json").read_text())
+    assert d["verdict"] == "none"
+    # the reported (here the linear) model's run: past the scoring caps, within the new cap
+    assert SCORING_SETTINGS.max_steps < d["baseline"]["sampling"]["n_steps"] <= 900
+
+
 #: Mechanisms the current rule names on fewer than 2 of their 3 concealed cases
 #: (docs/concealed_results.md, Bayes-factor section: 1/3 each); open in issue 11.
 _KNOWN_MISSES = {"bottoming_out", "quadratic_damping"}
@@ -211,7 +227,9 @@ def test_each_mechanism_recovered_on_a_concealed_case(name):
     verdicts = []
     for truth in cases:
         csv = truth.with_name(truth.name.replace(".truth.json", ".csv"))
-        verdicts.append(diagnose_recording(csv, seed=0, greedy=False, refine=False).verdict)
+        verdicts.append(
+            diagnose_recording(csv, seed=0, greedy=False, posterior=SCORING_SETTINGS).verdict
+        )
     assert verdicts.count(name) >= 2, verdicts
 
 
