@@ -26,6 +26,9 @@ from bayescrash.inference.sampler import SamplerSettings
 DEFAULT_MIN_LOG_BF = 2.0
 #: Leading candidates sampled by MCMC and scored by PSIS-LOO (reported beside the evidence).
 DEFAULT_N_SCORED = 1
+#: Least gain of log posterior (nats) at which a parent's mode, refitted from a richer
+#: candidate's mode, replaces the parent's own (see :func:`_settle_parent`).
+PARENT_REFIT_MIN_GAIN = 0.5
 
 
 @dataclass(frozen=True)
@@ -168,6 +171,7 @@ def rank_mechanisms(
     for name in candidates:
         progress(f"fitting {name} and weighing its evidence")
         screened[name] = make_fit((name,), base)
+    base, screened = _settle_parent(make_fit, base, screened, rule, progress)
     order = sorted(candidates, key=lambda n: -log_bayes_factor(screened[n], base))
     best = order[0]
     accepted = rule.accepts(log_bayes_factor(screened[best], base))
@@ -196,11 +200,52 @@ def _greedy_step(make_fit, candidates, winner, rule, comparisons, progress):
     for name in rest:
         progress(f"greedy step: fitting {winner.label}+{name}")
         fits[name] = make_fit((*winner.extensions, name), winner)
+    winner, fits = _settle_parent(make_fit, winner, fits, rule, progress)
     top = max(rest, key=lambda n: log_bayes_factor(fits[n], winner))
     comparisons.append(_comparison(2, fits[top], winner, rule))
     if comparisons[-1]["accepted"]:
         return fits[top], list(fits[top].extensions)
     return winner, list(winner.extensions)
+
+
+def _settle_parent(make_fit, parent, fits, rule, progress, max_refits=2):
+    """Guard the Bayes factors against a parent stuck at a poorer mode than its children saw.
+
+    A child is its parent plus one extension, warm-started from the parent's mode; its
+    mode search can leave the parent's basin. When the leading child clears the bar, the
+    parent is refitted from the child's mode (the shared parameters; the extension at
+    rest): if that raises the parent's log posterior by more than
+    :data:`PARENT_REFIT_MIN_GAIN`, the parent's own mode was a local one, so it is
+    replaced and every child refitted from it (a child keeps its earlier mode when that
+    is higher). At most ``max_refits`` rounds.
+
+    Returns
+    -------
+    parent : CandidateFit
+    fits : dict of str to CandidateFit
+        The children by their added extension.
+    """
+    for _ in range(max_refits):
+        top = max(fits, key=lambda n: log_bayes_factor(fits[n], parent))
+        if not rule.accepts(log_bayes_factor(fits[top], parent)):
+            break
+        refit = make_fit(parent.extensions, fits[top])
+        if refit.log_post_map <= parent.log_post_map + PARENT_REFIT_MIN_GAIN:
+            break
+        progress(
+            f"{parent.label}: a better mode found from {fits[top].label}'s "
+            f"({refit.log_post_map - parent.log_post_map:+.1f} log posterior); refitting"
+        )
+        parent.notes.append(
+            f"mode refitted from {fits[top].label}'s: log posterior "
+            f"{parent.log_post_map:.1f} -> {refit.log_post_map:.1f}"
+        )
+        refit.notes.extend(parent.notes)
+        parent = refit
+        for name, old in list(fits.items()):
+            new = make_fit(old.extensions, parent)
+            fits[name] = new if new.log_post_map >= old.log_post_map else old
+    return parent, fits
 
 
 def make_fitter(vehicle, observations, config, static_crush_mm, rng, n_starts=3):

@@ -103,6 +103,7 @@ class Diagnosis:
                 "parameters": _param_stats(base),
                 "rating": ratings_json(self.curves()["baseline"]),
                 "sampling": base_sampling,
+                "notes": list(base.notes),
             },
             "extended": {
                 "model": final.label,
@@ -114,6 +115,7 @@ class Diagnosis:
                 "rating": ratings_json(self.curves()["extended"]),
                 "same_as_baseline": final is base,
                 "sampling": sampling or None,
+                "notes": list(final.notes),
             },
             # the reported (final) model's sampler, by the package's convergence rule
             "converged": bool(sampling.get("converged", False)),

@@ -244,6 +244,11 @@ def write_report(diagnosis, summary: dict, out_dir: Path) -> dict[str, Path]:
         "How each posterior was sampled (emcee; the linear model beside a named mechanism "
         "gets the short scoring caps: it is only the reference)",
     )  # fmt: skip
+    notes = [f"linear (paper): {n}" for n in summary["baseline"].get("notes", [])]
+    if not ext["same_as_baseline"]:
+        notes += [f"{final_name}: {n}" for n in ext.get("notes", [])]
+    for note in notes:
+        doc.add("note", f"Fit note, {note}")
     doc.add("h2", "ISO/TS 18571 ratings, linear and diagnosed model side by side")
     rows = []
     for n in summary["baseline"]["rating"]:

@@ -53,6 +53,10 @@ def test_json_schema(separation_diagnosis):
     assert d["evidence"] == ["acceleration", "velocity"]
     assert set(d["baseline"]) >= {"rmse_mps2", "elpd_loo"}
     assert set(d["extended"]) >= {"rmse_mps2", "elpd_loo", "parameters"}
+    # what happened to each fit (floored Laplace directions, refitted modes), as text
+    base, final = separation_diagnosis.ranking.baseline, separation_diagnosis.ranking.final
+    assert d["baseline"]["notes"] == base.notes and d["extended"]["notes"] == final.notes
+    assert all(isinstance(n, str) for n in d["baseline"]["notes"] + d["extended"]["notes"])
     assert set(d["predicted"]) >= {
         "permanent_crush_m",
         "barrier_force_peak_N",
@@ -126,6 +130,16 @@ def test_predictions_at_the_sensor_cover_the_generating_model(separation_diagnos
         assert s["q05"] <= value <= s["q95"], (key, value, s)
         # and informative: 3 % noise pins these within a few per cent
         assert s["q95"] - s["q05"] < 0.1 * value, (key, s)
+
+
+def test_report_lists_the_fit_notes(separation_diagnosis, tmp_path):
+    from bayescrash.report.diagnosis import write_report
+
+    summary = to_jsonable(separation_diagnosis.to_json())
+    summary["baseline"]["notes"] = ["mode refitted from contact_separation's: -10.0 -> -4.0"]
+    write_report(separation_diagnosis, summary, tmp_path)
+    md = (tmp_path / "report.md").read_text()
+    assert "Fit note, linear (paper): mode refitted from contact_separation's" in md
 
 
 def test_report_says_how_each_posterior_was_sampled(separation_diagnosis, tmp_path):

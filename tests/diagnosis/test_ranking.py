@@ -94,3 +94,47 @@ def test_rule_at_its_bar():
     rule = DecisionRule(min_log_bf=3.0)
     assert not rule.accepts(3.0) and rule.accepts(3.01)
     assert rule.posterior_probability() == pytest.approx(1 / (1 + np.exp(-3.0)))
+
+
+def test_a_baseline_stuck_at_a_local_mode_is_refitted_before_the_decision(sampled):
+    """A child that clears the bar only because the baseline's mode search stopped short:
+    the baseline refitted from the child's mode is better, and the Bayes factor shrinks."""
+    calls = []
+
+    def make_fit(extensions, parent=None):
+        calls.append((tuple(extensions), None if parent is None else parent.label))
+        if extensions == ():
+            # the baseline's own search finds log Z 0; started from a's mode, log Z 8
+            log_z = 8.0 if parent is not None and parent.label == "a" else 0.0
+        else:
+            log_z = {("a",): 10.0, ("b",): 4.0}[tuple(extensions)]
+        return _fit(extensions, log_z, log_z + 2.0)
+
+    r = rank_mechanisms(make_fit, ["a", "b"], np.random.default_rng(0),
+                        DecisionRule(min_log_bf=3.0), baseline_settings=LONG)  # fmt: skip
+    assert ((), "a") in calls  # refitted from the leader's mode
+    assert r.baseline.log_evidence == 8.0
+    assert any("refitted from a" in note for note in r.baseline.notes)
+    # against the better baseline a gains 2.0 < 3.0: no mechanism is named
+    assert r.verdict == "none" and r.comparisons[0]["delta_log_evidence"] == pytest.approx(2.0)
+    # the children were refitted from the new baseline (and kept their better modes)
+    assert calls.count((("a",), "linear")) == 2 and r.screened["a"].log_evidence == 10.0
+
+
+def test_a_refit_that_does_not_raise_the_posterior_leaves_the_baseline(sampled):
+    calls = []
+
+    def make_fit(extensions, parent=None):
+        calls.append((tuple(extensions), None if parent is None else parent.label))
+        log_z = {(): 0.0, ("a",): 10.0, ("b",): 4.0, ("a", "b"): 11.0}[tuple(extensions)]
+        # a refit gains 0.4 of log posterior: under PARENT_REFIT_MIN_GAIN
+        gain = 0.4 if parent is not None and parent.label != "linear" else 0.0
+        fit = _fit(extensions, log_z, log_z + 2.0)
+        fit.log_post_map += gain
+        return fit
+
+    r = rank_mechanisms(make_fit, ["a", "b"], np.random.default_rng(0),
+                        DecisionRule(min_log_bf=3.0))  # fmt: skip
+    assert r.verdict == "a" and r.baseline.log_evidence == 0.0
+    assert calls.count(((), "a")) == 1  # one refit tried, not adopted
+    assert not r.baseline.notes
