@@ -14,14 +14,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from bayescrash.errors import InvalidParameterError
-from bayescrash.recordings import BARRIER, SENSOR_MASSES, Channel, Recording
+from bayescrash.recordings import BARRIER, M1_SENLOCS, SENSOR_MASSES, Channel, Recording
 from bayescrash.signal.grid import TimeGrid
 
 #: Default fit window (s): first contact to 150 ms, which covers a frontal barrier pulse.
 DEFAULT_WINDOW_S: tuple[float, float] = (0.0, 0.15)
-
-#: EV5 SENLOC codes of sensors on the front mass m1.
-M1_SENLOCS: frozenset[str] = frozenset({"ENGN"})
 
 #: Fewest samples a windowed channel may have.
 MIN_WINDOW_SAMPLES = 20

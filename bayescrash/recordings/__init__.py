@@ -31,6 +31,8 @@ from bayescrash.recordings.readers import (
 from bayescrash.recordings.recording import (
     BARRIER,
     FILTERS,
+    FRONT_LOCATION_WORDS,
+    M1_SENLOCS,
     SENSOR_MASSES,
     Channel,
     ChannelKey,
@@ -42,6 +44,8 @@ from bayescrash.recordings.recording import (
 __all__ = [
     "BARRIER",
     "FILTERS",
+    "FRONT_LOCATION_WORDS",
+    "M1_SENLOCS",
     "SENSOR_MASSES",
     "Channel",
     "ChannelKey",

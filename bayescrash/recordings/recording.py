@@ -22,6 +22,25 @@ SENSOR_MASSES = ("m1", "m2")
 #: load cells (EV5 vehicle number 0), see :meth:`Recording.barrier_force`.
 BARRIER = "barrier"
 
+#: EV5 SENLOC codes of sensors on the front mass m1 (the engine).
+M1_SENLOCS: frozenset[str] = frozenset({"ENGN"})
+
+#: Words of a sensor's description (or a CSV channel's name) that place it on the
+#: front of the car, ahead of the passenger compartment: the default channel avoids
+#: them (docs/calibration.md#which-mass-a-channel-measures).
+FRONT_LOCATION_WORDS: tuple[str, ...] = (
+    "ENGINE",
+    "BRAKE",
+    "CALIPER",
+    "RADIATOR",
+    "BUMPER",
+    "WHEEL",
+    "HUB",
+    "SUBFRAME",
+    "CRADLE",
+    "TRANSMISSION",
+)
+
 #: Values accepted for :attr:`RecordingMetadata.filter`.
 FILTERS = ("none", "CFC60", "CFC180", "CFC600", "CFC1000")
 
@@ -137,6 +156,18 @@ class Channel:
     def duration_s(self) -> float:
         """Covered time ``n * dt_s`` (s), the measure of "most complete data"."""
         return self.n_samples * self.dt_s
+
+    @property
+    def on_front_structure(self) -> bool:
+        """True for a sensor ahead of the passenger compartment.
+
+        Its SENLOC is one of :data:`M1_SENLOCS`, or its description (or, for a CSV
+        channel, its name) contains one of :data:`FRONT_LOCATION_WORDS`.
+        """
+        if self.senloc.upper() in M1_SENLOCS:
+            return True
+        text = f"{self.id} {self.location} {self.comment}".upper()
+        return any(word in text for word in FRONT_LOCATION_WORDS)
 
 
 @dataclass(frozen=True)
@@ -393,13 +424,15 @@ class Recording:
         )
 
     def default_channel_id(self) -> str:
-        """Id of the vehicle's primary X accelerometer with the most complete data.
+        """Id of the compartment's primary X accelerometer with the most complete data.
 
-        Among acceleration channels with an axis starting with ``X``, prefer primary
-        ones mounted on the vehicle structure (not the barrier, not an occupant),
-        then the longest valid range; ties go to the first (lowest curve number).
-        When no channel carries axis information (plain CSV), the first
-        acceleration channel is returned.
+        Among acceleration channels with an axis starting with ``X``, prefer those
+        mounted on the vehicle structure (not the barrier, not an occupant), then
+        those not on the front of the car (:attr:`Channel.on_front_structure`: the
+        engine, brakes, wheels, radiator, bumper), then primary ones, then the
+        longest valid range; ties go to the first (lowest curve number). When no
+        channel carries axis information (plain CSV), the first acceleration channel
+        not on the front is returned, else the first.
 
         Raises
         ------
@@ -413,11 +446,11 @@ class Recording:
             )
         x_accels = [c for c in accels if c.axis.upper().startswith("X")]
         if not x_accels:
-            return accels[0].id
+            return next((c.id for c in accels if not c.on_front_structure), accels[0].id)
 
-        def rank(c: Channel) -> tuple[bool, bool, float]:
+        def rank(c: Channel) -> tuple[bool, bool, bool, float]:
             on_vehicle = c.vehicle_no != 0 and c.attachment.upper() in ("", "NA")
-            return (on_vehicle, c.primary, c.duration_s)
+            return (on_vehicle, not c.on_front_structure, c.primary, c.duration_s)
 
         best = max(rank(c) for c in x_accels)
         return next(c.id for c in x_accels if rank(c) == best)

@@ -84,7 +84,9 @@ def test_multiple_channels_and_default(tmp_path: Path) -> None:
     assert rec.channel("engine").n_samples == 20
     assert rec.channel("tunnel").n_samples == N
     assert rec.channel("barrier").quantity == "force"
-    assert rec.default_channel_id() == "engine"
+    # no axis information: the first acceleration channel not on the front of the car
+    assert rec.default_channel_id() == "tunnel"
+    assert rec.with_channels(["engine"]).default_channel_id() == "engine"
     assert all(listing.present for listing in rec.listings)
     sub = read_recording_csv(tmp_path / "case.csv", channels=["tunnel"])
     assert list(sub.channels) == ["tunnel"]

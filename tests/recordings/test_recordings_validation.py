@@ -197,8 +197,9 @@ def ev5_case(
     for ch in channels:
         nfp, nlp = ch.get("nfp", -10), ch.get("nlp", 39)
         fields = [
-            str(ch.get("vehno", 1)), str(ch["curve"]), "AC", ch.get("senatt", "NA"), "ENGN",
-            ch.get("axis", "XG"), "SEC", ch.get("units", "G'S"), "2800", "MFG", "01/JAN/2020",
+            str(ch.get("vehno", 1)), str(ch["curve"]), "AC", ch.get("senatt", "NA"),
+            ch.get("senloc", "ENGN"), ch.get("axis", "XG"), "SEC", ch.get("units", "G'S"),
+            "2800", "MFG", "01/JAN/2020",
             "100", "1", "0.0", str(nfp), str(nlp), "100", "AM", ch.get("chstat", "P"),
             ch.get("comment", f"SENSOR {ch['curve']}"),
         ]  # fmt: skip
@@ -322,6 +323,22 @@ def test_default_channel_rules(tmp_path: Path) -> None:
         rec = read_ev5(ev5_case(tmp_path / "ev", chans))
     assert rec.default_channel_id() == "006"
     assert rec.with_channels([5, 1, 2]).default_channel_id() == "005"
+
+
+def test_default_channel_prefers_the_compartment(tmp_path: Path) -> None:
+    """The engine and a brake caliper come first in the file; the crossmember is chosen."""
+    chans = [
+        {"curve": 1, "senloc": "ENGN", "comment": "TOP OF ENGINE X"},
+        {"curve": 2, "senloc": "BRKL", "comment": "LEFT FRONT BRAKE CALIPER X"},
+        {"curve": 3, "senloc": "FLLR", "comment": "LEFT REAR SEAT CROSSMEMBER XR", "chstat": "R"},
+        {"curve": 4, "senloc": "FLRR", "comment": "RIGHT REAR SEAT CROSSMEMBER X"},
+    ]
+    rec = read_ev5(ev5_case(tmp_path / "ev", chans))
+    assert [rec.channel(i).on_front_structure for i in rec.channels] == [True, True, False, False]
+    assert rec.default_channel_id() == "004"
+    # a redundant compartment channel still beats a primary one on the front
+    assert rec.with_channels([1, 2, 3]).default_channel_id() == "003"
+    assert rec.with_channels([2, 1]).default_channel_id() == "002"
 
 
 def test_zip_with_two_headers(tmp_path: Path) -> None:
