@@ -72,7 +72,8 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         metavar="ID[:MASS]",
         default=None,
-        help="channel for every test, repeatable (default: each test's primary X accelerometer)",
+        help="channel for every test, repeatable (default: each test's compartment X "
+        "accelerometer)",
     )
     p.add_argument("--prior", default="default", help=f"calibrate: {', '.join(DESIGNS)}")
     p.add_argument("--seed", type=int, default=0, help="random seed of every test (0)")

@@ -31,7 +31,9 @@ def add_channel_option(parser: argparse.ArgumentParser, verb: str = "use") -> No
         "(front/engine) or m2 (compartment). Default mass: EV5 SENLOC ENGN -> m1, other "
         "locations -> m2; CSV: the sidecar's sensor_mass. `barrier` is the barrier's total "
         "force (the sum of its X load cells, EV5 vehicle 0), fitted as the acceleration of "
-        "the car's centre of mass. Default channel: the primary X accelerometer",
+        "the car's centre of mass. Default channel: a primary X accelerometer of the "
+        "compartment (a sensor on the engine, brakes, wheels, radiator or bumper only when "
+        "there is nothing else)",
     )
 
 

@@ -304,7 +304,8 @@ def diagnose_recording(
     ----------
     recording : Recording, str or Path
     channels : sequence of str, optional
-        Channel choices (``"95:m1"``); default: the primary X accelerometer.
+        Channel choices (``"95:m1"``); default: the compartment's primary X accelerometer
+        (:meth:`Recording.default_channel_id`).
     seed : int
         Seed of the ``np.random.Generator`` used for every random step.
     rule : DecisionRule, optional
