@@ -439,13 +439,63 @@ def explain(d: Diagnosis) -> str:
     names = " and then ".join(m.replace("_", " ") for m in d.ranking.mechanisms)
     first = d.ranking.comparisons[0]
     decided = max(first["delta_loglik_by_evidence"].items(), key=lambda kv: kv[1])
-    return (
-        f"The paper's linear model misses {names}: {ext.meaning}. {where.capitalize()}; "
-        f"{phase_text}. Adding it raises the log evidence by {first['delta_log_evidence']:.1f} "
-        f"(most of the gain from {decided[0]}: {decided[1]:+.1f}), improves the out-of-sample "
-        f"fit by {delta:.1f} +/- {se:.1f} ELPD and changes the RMSE from "
-        f"{checks.rmse(base):.1f} to {checks.rmse(final):.1f} m/s^2."
+    means = {k: v["mean"] for k, v in _param_stats(final, extension_only=True).items()}
+    return " ".join(
+        [
+            f"The paper's linear model misses {names}: {ext.meaning}. {where.capitalize()}; "
+            f"{phase_text}. Adding it raises the log evidence by "
+            f"{first['delta_log_evidence']:.1f} (most of the gain from {decided[0]}: "
+            f"{decided[1]:+.1f}), improves the out-of-sample fit by {delta:.1f} +/- {se:.1f} "
+            f"ELPD and changes the RMSE from {checks.rmse(base):.1f} to "
+            f"{checks.rmse(final):.1f} m/s^2.",
+            *measurement_caveats(d.ranking.mechanisms, means),
+        ]
     )
+
+
+#: Longest delay (s) between first contact and the compartment's pulse that a front can
+#: make on its own, building its force over the first millimetres of crush (v10146's
+#: crossmember leaves its pre-contact noise 3.8 ms after time zero; truthsim's body
+#: about 3.3 ms after contact). A fitted late contact or sensor lag this short is also
+#: that onset, which the paper's model cannot show (docs/diagnosis.md#the-decision-rule).
+ONSET_DELAY_S = 0.005
+
+
+def measurement_caveats(mechanisms: Sequence[str], params: dict[str, float]) -> list[str]:
+    """Cautions for named mechanisms of the recording that a slow onset also explains.
+
+    Parameters
+    ----------
+    mechanisms : sequence of str
+        The mechanisms named, in order.
+    params : dict of str to float
+        Posterior means of the final model's parameters (``t_offset_s``,
+        ``filter_tau_s``).
+
+    Returns
+    -------
+    list of str
+        One sentence per mechanism concerned (empty when none is).
+    """
+    out = []
+    tau = params.get("t_offset_s")
+    if "time_offset" in mechanisms and tau is not None and 0.0 < tau <= ONSET_DELAY_S:
+        out.append(
+            f"Caution: the time offset puts first contact {1e3 * tau:.1f} ms after the "
+            f"recording's zero, and a front that builds its force over its first millimetres "
+            f"of crush delays the pulse as much (up to {1e3 * ONSET_DELAY_S:.0f} ms), which the "
+            "paper's model cannot show (its damper pushes c1 v0 at contact): check the "
+            "trigger before reading this as a clock fault."
+        )
+    lag = params.get("filter_tau_s")
+    if "sensor_filter" in mechanisms and lag is not None and lag <= ONSET_DELAY_S:
+        out.append(
+            f"Caution: a {1e3 * lag:.1f} ms sensor lag also stands in for a front whose force "
+            "rises over a few ms, which the paper's model cannot show: check the channel's "
+            "filtering (a first-order lag within SAE J211's CFC60 tolerance is at most "
+            "1.35 ms) before reading this as a sensor fault."
+        )
+    return out
 
 
 def _windows_text(windows: list[MismatchWindow]) -> str:

@@ -8,7 +8,7 @@ import pytest
 
 from bayescrash.cli.diagnose import main
 from bayescrash.diagnosis.fitting import SCORING_SETTINGS
-from bayescrash.diagnosis.run import diagnose_recording
+from bayescrash.diagnosis.run import ONSET_DELAY_S, diagnose_recording, measurement_caveats
 from bayescrash.inference.convergence import RULE
 from bayescrash.inference.synthetic import synthetic_recording
 from bayescrash.jsonutil import to_jsonable
@@ -103,6 +103,7 @@ def test_clear_case_is_named_and_fit_improves(separation_diagnosis):
     assert len(d["mismatch_windows"]) >= 1
     assert d["predicted"]["barrier_force_peak_N"] > 0
     assert "contact separation" in d["explanation"]
+    assert "Caution" not in d["explanation"]  # no mechanism of the recording named
     # in the field's own terms too: the ISO/TS 18571 overall score rises
     before, after = d["baseline"]["rating"]["acc_m2"], d["extended"]["rating"]["acc_m2"]
     assert after["overall"] > before["overall"]
@@ -282,3 +283,16 @@ def test_plastic_unloading_rates_higher_than_linear():
     assert after["overall"] > before["overall"]
     for key in ("corridor", "phase", "magnitude", "slope"):
         assert after[key] >= before[key]
+
+
+def test_caveats_for_a_late_onset():
+    """A late contact or a lag within a front's own onset delay is flagged; an early one is not."""
+    late = measurement_caveats(["time_offset"], {"t_offset_s": 0.003})
+    assert len(late) == 1 and "3.0 ms after the recording's zero" in late[0]
+    assert measurement_caveats(["time_offset"], {"t_offset_s": -0.003}) == []
+    assert measurement_caveats(["time_offset"], {"t_offset_s": ONSET_DELAY_S + 1e-4}) == []
+    lag = measurement_caveats(["plastic_unloading", "sensor_filter"], {"filter_tau_s": 0.0025})
+    assert len(lag) == 1 and "2.5 ms sensor lag" in lag[0]
+    both = {"t_offset_s": 0.002, "filter_tau_s": 0.001}
+    assert len(measurement_caveats(["sensor_filter", "time_offset"], both)) == 2
+    assert measurement_caveats(["plastic_unloading"], both) == []
