@@ -30,6 +30,7 @@ from bayescrash.inference.sampler import SamplerSettings, single_threaded_blas
 from bayescrash.inference.summary import SCHEMA_STATS, describe
 from bayescrash.model.physics import get_extension, registered_names
 from bayescrash.model.vehicle import Vehicle
+from bayescrash.propagation.model_form import SCALES, allowance, channel_configuration
 from bayescrash.propagation.sensor import sensor_kinematics, sensor_metrics
 from bayescrash.recordings import Recording
 from bayescrash.signal import cfc_filter
@@ -218,7 +219,9 @@ def predicted_quantities(fit: CandidateFit, rng: np.random.Generator, n_draws: i
     are reported): its peak, the time of the peak, the impulse and the force at
     contact (the Kelvin damper's ``c1 v0`` step; docs/diagnosis.md#predicted-quantities).
     ``at_sensor`` adds, per fitted channel of a mass, the pulse metrics at that sensor
-    with the discrepancy the recording showed (:func:`sensor_predictions`).
+    with the discrepancy the recording showed (:func:`sensor_predictions`);
+    ``model_form`` the barrier force's intervals widened by the model-form allowance
+    fitted on a development set (:mod:`bayescrash.propagation.model_form`).
     """
     lik = fit.likelihood
     draws = fit.theta_draws if fit.theta_draws is not None else fit.theta_map[None, :]
@@ -248,6 +251,12 @@ def predicted_quantities(fit: CandidateFit, rng: np.random.Generator, n_draws: i
         "barrier_force_at_contact_N": stats(at_contact),
         "rebound_velocity_mps": stats(rebound),
     }
+    config = channel_configuration(lik)
+    model_form = {}
+    for name in SCALES:
+        widened = allowance(name, config, spreads[name]["q05"], spreads[name]["q95"])
+        if widened is not None:
+            model_form[name] = widened
     return {
         "permanent_crush_m": float(np.mean(crush)),
         "barrier_force_peak_N": float(np.mean(peak)),
@@ -256,6 +265,7 @@ def predicted_quantities(fit: CandidateFit, rng: np.random.Generator, n_draws: i
         "barrier_force_cfc": BARRIER_CFC,
         "rebound_velocity_mps": float(np.mean(rebound)),
         "spreads": spreads,
+        "model_form": model_form,
         "model": fit.label,
         "at_sensor": sensor_predictions(lik, full, rng),
     }

@@ -230,6 +230,7 @@ def _diagnose(spec: TaskSpec, out: Path) -> tuple[dict, list[str]]:
         if key in s:
             row[key] = s[key]
     _flatten_stats(row, "pred_", s["predicted"].get("spreads", {}))
+    _flatten_stats(row, "model_form_", s["predicted"].get("model_form", {}))
     for name, block in s["predicted"].get("at_sensor", {}).items():
         _flatten_stats(row, f"sensor_{name}_", {k: v for k, v in block.items() if k != "mass"})
     _ratings(row, s)

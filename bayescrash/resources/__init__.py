@@ -14,6 +14,9 @@ from pathlib import Path
 RESOURCES = Path(__file__).resolve().parent
 #: The bundled study files, ``NAME.toml``.
 STUDIES = RESOURCES / "studies"
+#: Model-form corrections of predicted quantities, fitted on a development set
+#: (:mod:`bayescrash.propagation.model_form`).
+MODEL_FORM = RESOURCES / "model_form.json"
 #: The bundled default recording, relative to the data directory.
 DEFAULT_RECORDING = Path("nhtsa-15005-reconstruction") / "recording.csv"
 

@@ -162,6 +162,14 @@ def test_report_says_how_each_posterior_was_sampled(separation_diagnosis, tmp_pa
     assert step == pytest.approx(BASE[2] * 15.6, rel=0.25)
     named = step >= 0.5 * spreads["barrier_force_peak_N"]["mean"]
     assert named and "the Kelvin damper's c1 v0 step" in md
+    # the bundled model-form corrections (fitted on the development set) widen the
+    # barrier force's intervals of a compartment-channel fit, and the report shows them
+    widened = summary["predicted"]["model_form"]
+    assert set(widened) == {"barrier_force_peak_N", "barrier_force_peak_time_s"}
+    for name, w in widened.items():
+        assert w["q05"] <= spreads[name]["q05"] and w["q95"] >= spreads[name]["q95"]
+        assert w["n"] >= 20 and w["correction"] >= 0
+    assert "with the model-form allowance" in md
 
 
 def test_cli_bad_input(tmp_path, capsys):

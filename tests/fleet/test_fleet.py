@@ -223,6 +223,9 @@ def test_diagnose_fleet_rows_carry_verdict_mechanisms_and_predictions(tmp_path, 
     assert good["verdict"] in ("none", *good["mechanisms"].split(";"))
     for key in ("k1_mean", "k1_q95", "pred_barrier_force_peak_N_mean", "fit_rmse_mps2"):
         assert np.isfinite(good[key]), key
+    # a compartment-channel fit: the barrier force peak with the model-form allowance
+    assert good["model_form_barrier_force_peak_N_q05"] <= good["pred_barrier_force_peak_N_q05"]
+    assert good["model_form_barrier_force_peak_N_q95"] >= good["pred_barrier_force_peak_N_q95"]
     assert (tmp_path / "out" / "tests" / "t00" / "diagnosis.json").is_file()
     assert (tmp_path / "out" / "tests" / "t00" / "report.html").is_file()
     assert "Mechanisms found" in (tmp_path / "out" / "report.html").read_text()

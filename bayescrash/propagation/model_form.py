@@ -1,0 +1,118 @@
+"""Model-form allowance of predictions that no channel of the recording checks.
+
+A posterior interval of the lumped model's barrier force is as wide as the parameters'
+uncertainty; the two-mass force differs from a real front's by more. The allowance
+widens the reported 90% interval by a split-conformal correction (conformalized
+quantile regression) fitted on a development set where the truth is known. See
+docs/calibration.md#model-form-allowance-of-the-barrier-force.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from functools import cache
+
+import numpy as np
+
+from bayescrash.inference.likelihood import CrashLikelihood
+from bayescrash.recordings import BARRIER
+from bayescrash.resources import MODEL_FORM as MODEL_FORM_FILE
+
+__all__ = [
+    "MODEL_FORM_FILE",
+    "SCALES",
+    "TARGET_COVERAGE",
+    "allowance",
+    "channel_configuration",
+    "conformal_correction",
+]
+
+#: Coverage the corrected intervals aim at.
+TARGET_COVERAGE = 0.9
+
+
+def _identity(x):
+    return x
+
+
+#: Scale on which each quantity's interval is widened: (forward, inverse). A force
+#: peak errs in proportion (log scale), a time in milliseconds (linear).
+SCALES: dict[str, tuple[Callable, Callable]] = {
+    "barrier_force_peak_N": (np.log, np.exp),
+    "barrier_force_peak_time_s": (_identity, _identity),
+}
+
+
+def conformal_correction(
+    lo: np.ndarray, hi: np.ndarray, y: np.ndarray, coverage: float = TARGET_COVERAGE
+) -> float:
+    """Split-conformal correction of intervals ``[lo, hi]`` for truths ``y``, shape (n,).
+
+    The score of a case is how far its truth lies outside its interval,
+    ``max(lo - y, y - hi)`` (negative inside); the correction is the
+    ``ceil((n + 1) coverage)``-th smallest score, so that ``[lo - Q, hi + Q]`` covers a
+    new case exchangeable with these with probability at least ``coverage``
+    (Romano, Patterson and Candes 2019). ``inf`` when there are too few cases.
+    """
+    lo, hi, y = (np.asarray(a, dtype=float) for a in (lo, hi, y))
+    scores = np.sort(np.maximum(lo - y, y - hi))
+    k = math.ceil((scores.size + 1) * coverage)
+    return float(scores[k - 1]) if k <= scores.size else math.inf
+
+
+def channel_configuration(likelihood: CrashLikelihood) -> str:
+    """What the fit saw: ``"compartment"``, ``"engine"``, ``"compartment+engine"``,
+    or ``"barrier"`` when the barrier force itself was fitted."""
+    targets = {ch.obs.mass for ch in likelihood.channels}
+    if BARRIER in targets:
+        return BARRIER
+    return "+".join(name for mass, name in (("m2", "compartment"), ("m1", "engine"))
+                    if mass in targets)  # fmt: skip
+
+
+@cache
+def _table() -> dict:
+    if not MODEL_FORM_FILE.exists():
+        return {}
+    return json.loads(MODEL_FORM_FILE.read_text())
+
+
+def allowance(quantity: str, configuration: str, q05: float, q95: float) -> dict | None:
+    """The 90% interval ``[q05, q95]`` widened by the fitted correction, or None.
+
+    Parameters
+    ----------
+    quantity : str
+        A key of :data:`SCALES`.
+    configuration : str
+        :func:`channel_configuration` of the fit.
+    q05, q95 : float
+        The posterior interval.
+
+    Returns
+    -------
+    dict or None
+        ``q05``, ``q95`` (widened; a time is not put before contact), the
+        ``correction`` on its ``scale``, the number ``n`` of development cases it was
+        fitted on and ``fitted_on`` (their provenance); None when no correction was
+        fitted for this quantity and configuration.
+    """
+    table = _table()
+    entry = table.get("corrections", {}).get(quantity, {}).get(configuration)
+    if entry is None or not math.isfinite(entry["correction"]):
+        return None
+    fwd, inv = SCALES[quantity]
+    q = max(float(entry["correction"]), 0.0)  # an allowance widens, never narrows
+    lo, hi = float(inv(fwd(q05) - q)), float(inv(fwd(q95) + q))
+    if quantity.endswith("_time_s"):
+        lo = max(lo, 0.0)
+    return {
+        "q05": lo,
+        "q95": hi,
+        "correction": q,
+        "scale": "log" if fwd is np.log else "linear",
+        "n": int(entry["n"]),
+        "fitted_on": table.get("fitted_on", ""),
+    }

@@ -1,0 +1,170 @@
+"""Model-form allowance of the predicted barrier force: fitted on one set, scored on another.
+
+The diagnosis predicts the barrier force from the lumped model's posterior: its interval
+is as wide as the parameters' uncertainty, but the two-mass force differs from a real
+front's by more than that (docs/calibration.md#model-form-allowance-of-the-barrier-force).
+This script measures how much, with the truth simulator's load cells as the reference:
+
+``run``: diagnose every recording of SET_DIR with the defaults (or ``--channel ...``)
+and append, per recording, the reported 90% interval and median of the barrier force
+peak and of its time (``predicted.spreads``), the named mechanisms and the truth's
+CFC60 peak and time (read after the diagnosis), to OUT (JSON lines; a rerun skips the
+recordings already there).
+
+``fit``: the split-conformal corrections (conformalized quantile regression, Romano,
+Patterson and Candes 2019) of those intervals, per channel configuration, written to
+``bayescrash/resources/model_form.json``. Run it on the development set only
+(``python -m truthsim.make_sets --set calibration --seed 77``).
+
+``score``: coverage of the reported intervals, and of the same intervals widened by
+the bundled corrections, on another set (the report set ``data/truth/calibration``),
+by configuration.
+
+    OPENBLAS_NUM_THREADS=1 python benchmarks/barrier_allowance.py run SET_DIR --out F.jsonl
+        [--channel body:m2 --channel engine:m1] [--jobs 2] [--limit N]
+    python benchmarks/barrier_allowance.py fit F.jsonl [G.jsonl ...] [--source TEXT]
+    python benchmarks/barrier_allowance.py score F.jsonl [G.jsonl ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import sys
+import time
+import warnings
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+import numpy as np
+from truth_coverage import truth_barrier
+
+QUANTITIES = ("barrier_force_peak_N", "barrier_force_peak_time_s")
+
+
+def run_one(path: str, channels: list[str] | None) -> dict:
+    """Diagnose one recording; its barrier-force intervals and the truth's values."""
+    from bayescrash.diagnosis.run import diagnose_recording
+    from bayescrash.propagation.model_form import channel_configuration
+
+    warnings.simplefilter("ignore")
+    start = time.perf_counter()
+    d = diagnose_recording(path, channels=channels, seed=0)
+    pred = d.predicted
+    truth = truth_barrier(Path(path).parent, Path(path).stem)
+    row = {
+        "name": Path(path).stem,
+        "configuration": channel_configuration(d.ranking.final.likelihood),
+        "mechanisms": list(d.ranking.mechanisms),
+        "wall_s": time.perf_counter() - start,
+    }
+    for q, t in zip(QUANTITIES, ("peak_N", "peak_time_s"), strict=True):
+        s = pred["spreads"][q]
+        row[q] = {"q05": s["q05"], "q95": s["q95"], "mean": s["mean"], "truth": truth[t]}
+    return row
+
+
+def read_rows(files: list[str]) -> list[dict]:
+    rows = []
+    for f in files:
+        rows += [json.loads(line) for line in Path(f).read_text().splitlines() if line.strip()]
+    return rows
+
+
+def cmd_run(args) -> int:
+    paths = [p for p in sorted(Path(args.set_dir).glob("*.csv"))
+             if p.with_suffix(".truth.json").exists()][: args.limit]  # fmt: skip
+    out = Path(args.out)
+    done = {r["name"] for r in read_rows([str(out)])} if out.exists() else set()
+    todo = [str(p) for p in paths if p.stem not in done]
+    print(f"{len(todo)} to diagnose ({len(done)} already in {out})", flush=True)
+    with out.open("a") as fh, ProcessPoolExecutor(args.jobs) as pool:
+        futures = {pool.submit(run_one, p, args.channel): p for p in todo}
+        for i, fut in enumerate(as_completed(futures), 1):
+            row = fut.result()
+            fh.write(json.dumps(row) + "\n")
+            fh.flush()
+            print(f"  [{i}/{len(todo)}] {row['name']} {'+'.join(row['mechanisms']) or 'none'} "
+                  f"({row['wall_s']:.0f} s)", flush=True)  # fmt: skip
+    return 0
+
+
+def cmd_fit(args) -> int:
+    from bayescrash.propagation.model_form import (
+        MODEL_FORM_FILE,
+        SCALES,
+        TARGET_COVERAGE,
+        conformal_correction,
+    )
+
+    rows = read_rows(args.files)
+    table: dict = {
+        "fitted_on": args.source,
+        "date": datetime.date.today().isoformat(),
+        "coverage": TARGET_COVERAGE,
+        "corrections": {},
+    }
+    for q in QUANTITIES:
+        table["corrections"][q] = {}
+        for cfg in sorted({r["configuration"] for r in rows}):
+            sel = [r[q] for r in rows if r["configuration"] == cfg]
+            fwd = SCALES[q][0]
+            lo, hi, y = (fwd(np.array([s[k] for s in sel])) for k in ("q05", "q95", "truth"))
+            corr = conformal_correction(lo, hi, y, TARGET_COVERAGE)
+            table["corrections"][q][cfg] = {"correction": corr, "n": len(sel)}
+            print(f"{q:28s} {cfg:20s} n={len(sel):3d} correction {corr:.4g} "
+                  f"(raw coverage {np.mean((lo <= y) & (y <= hi)):.0%})")  # fmt: skip
+    MODEL_FORM_FILE.write_text(json.dumps(table, indent=1) + "\n")
+    print(f"written to {MODEL_FORM_FILE}")
+    return 0
+
+
+def cmd_score(args) -> int:
+    from bayescrash.propagation.model_form import allowance
+
+    rows = read_rows(args.files)
+    result = {}
+    for q in QUANTITIES:
+        for cfg in sorted({r["configuration"] for r in rows}):
+            sel = [r[q] for r in rows if r["configuration"] == cfg]
+            y = np.array([s["truth"] for s in sel])
+            raw = np.mean([s["q05"] <= s["truth"] <= s["q95"] for s in sel])
+            # the bundled corrections (fitted on another set) applied to these intervals
+            wid = [(allowance(q, cfg, s["q05"], s["q95"]), s["truth"]) for s in sel]
+            wid = [(a, t) for a, t in wid if a is not None]
+            cov = np.mean([a["q05"] <= t <= a["q95"] for a, t in wid]) if wid else float("nan")
+            width = np.median([a["q95"] - a["q05"] for a, _ in wid]) if wid else float("nan")
+            err = np.median(np.abs(np.array([s["mean"] for s in sel]) - y) / np.abs(y))
+            result[f"{q}/{cfg}"] = {"n": len(sel), "coverage_posterior": float(raw),
+                                    "coverage_with_allowance": float(cov),
+                                    "median_width_with_allowance": float(width),
+                                    "median_rel_error_of_mean": float(err)}  # fmt: skip
+            print(f"{q:28s} {cfg:20s} n={len(sel):3d} posterior {raw:4.0%}  with allowance "
+                  f"{cov:4.0%} (median width {width:.4g}); median error {err:.1%}")  # fmt: skip
+    if args.out:
+        Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run", help="diagnose a set and record the barrier-force intervals")
+    r.add_argument("set_dir")
+    r.add_argument("--out", required=True)
+    r.add_argument("--channel", action="append", default=None)
+    r.add_argument("--jobs", type=int, default=1)
+    r.add_argument("--limit", type=int, default=None)
+    f = sub.add_parser("fit", help="conformal corrections from a development set")
+    f.add_argument("files", nargs="+")
+    f.add_argument("--source", required=True, help="what the rows are (set, seed, size)")
+    s = sub.add_parser("score", help="coverage on another set")
+    s.add_argument("files", nargs="+")
+    s.add_argument("--out", default=None)
+    args = p.parse_args(argv)
+    return {"run": cmd_run, "fit": cmd_fit, "score": cmd_score}[args.cmd](args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

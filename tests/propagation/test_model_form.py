@@ -1,0 +1,81 @@
+"""Model-form allowance: the conformal correction's guarantee, and how it widens."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from bayescrash.propagation import model_form
+from bayescrash.propagation.model_form import (
+    allowance,
+    channel_configuration,
+    conformal_correction,
+)
+
+
+def test_correction_is_the_kth_smallest_score():
+    lo, hi = np.zeros(10), np.ones(10)
+    y = np.array([0.5] * 8 + [1.25, 2.0])  # scores -0.5 (x8), 0.25, 1.0
+    # k = ceil(11 * 0.9) = 10: the largest score
+    assert conformal_correction(lo, hi, y, 0.9) == pytest.approx(1.0)
+    # k = ceil(11 * 0.8) = 9: the second largest
+    assert conformal_correction(lo, hi, y, 0.8) == pytest.approx(0.25)
+    # too few cases for the coverage asked: no finite correction
+    assert conformal_correction(lo[:5], hi[:5], y[:5], 0.9) == np.inf
+
+
+def test_corrected_intervals_cover_as_promised():
+    """A biased, overconfident predictor: 90% after the correction, averaged over splits."""
+    rng = np.random.default_rng(11)
+    n_cal, n_new, covered, raw = 200, 2000, [], []
+    for _ in range(100):
+        x = rng.uniform(0, 1, n_cal + n_new)
+        y = 2.0 * x + 0.3 + 0.4 * rng.standard_normal(x.size)  # the truth
+        centre = 2.0 * x  # a model 0.3 low, claiming an sd of 0.05
+        lo, hi = centre - 1.645 * 0.05, centre + 1.645 * 0.05
+        q = conformal_correction(lo[:n_cal], hi[:n_cal], y[:n_cal])
+        new = slice(n_cal, None)
+        covered.append(np.mean((lo[new] - q <= y[new]) & (y[new] <= hi[new] + q)))
+        raw.append(np.mean((lo[new] <= y[new]) & (y[new] <= hi[new])))
+    # exact expectation ceil(201 * 0.9) / 201 = 0.9005 (conditional sd 0.02 per split)
+    assert 0.893 < np.mean(covered) < 0.915
+    assert np.mean(raw) < 0.2  # what the correction repairs
+
+
+@pytest.fixture
+def table(monkeypatch):
+    fitted = {
+        "fitted_on": "test rows",
+        "corrections": {
+            "barrier_force_peak_N": {"compartment": {"correction": 0.1, "n": 20}},
+            "barrier_force_peak_time_s": {
+                "compartment": {"correction": 0.015, "n": 20},
+                "engine": {"correction": -0.002, "n": 20},
+            },
+        },
+    }
+    monkeypatch.setattr(model_form, "_table", lambda: fitted)
+
+
+def test_allowance_widens_on_its_scale(table):
+    force = allowance("barrier_force_peak_N", "compartment", 400e3, 500e3)
+    assert force["q05"] == pytest.approx(400e3 * np.exp(-0.1))
+    assert force["q95"] == pytest.approx(500e3 * np.exp(0.1))
+    assert (force["scale"], force["n"], force["fitted_on"]) == ("log", 20, "test rows")
+    t = allowance("barrier_force_peak_time_s", "compartment", 0.010, 0.030)
+    assert (t["q05"], t["q95"], t["scale"]) == (0.0, pytest.approx(0.045), "linear")
+    # a negative correction (intervals already too wide) does not narrow them
+    e = allowance("barrier_force_peak_time_s", "engine", 0.040, 0.050)
+    assert (e["q05"], e["q95"], e["correction"]) == (0.040, 0.050, 0.0)
+    assert allowance("barrier_force_peak_N", "compartment+engine", 1.0, 2.0) is None
+
+
+def test_channel_configuration():
+    def lik(*masses):
+        return SimpleNamespace(channels=[SimpleNamespace(obs=SimpleNamespace(mass=m))
+                                         for m in masses])  # fmt: skip
+
+    assert channel_configuration(lik("m2")) == "compartment"
+    assert channel_configuration(lik("m1", "m2")) == "compartment+engine"
+    assert channel_configuration(lik("m1")) == "engine"
+    assert channel_configuration(lik("m2", "barrier")) == "barrier"
