@@ -141,7 +141,7 @@ def _kill_a_busy_worker(address: str, killed: dict, stop: threading.Event) -> No
                 worker, keys = next(iter(busy.items()))
                 time.sleep(0.5)  # fresh workers spend seconds importing: still mid-task
                 os.kill(pids[worker], signal.SIGKILL)
-                killed.update(pid=pids[worker], keys=list(keys))
+                killed.update(pid=pids[worker], keys=list(keys), at_ns=time.time_ns())
                 return
             time.sleep(0.05)
 
@@ -168,11 +168,19 @@ def test_a_worker_killed_mid_task_is_replaced_and_the_fleet_completes(tmp_path, 
     df = pd.read_parquet(tmp_path / "out" / "fleet.parquet")
     assert len(df) == 5 and run.n_failed == 1
     assert (df[df["test_id"] != "broken"]["error"] == "").all()
-    # the tests running on the killed worker were retried and finished on a live one (an
-    # earlier test that worker had already finished may keep its pid)
-    rerun = [t for t in df["test_id"] if any(f"bayescrash-fleet-{t}-" in k for k in killed["keys"])]
-    assert rerun, killed["keys"]
-    assert killed["pid"] not in set(df.set_index("test_id").loc[rerun, "worker_pid"])
+    # the tests queued on the killed worker that it had not finished when it was killed were
+    # retried and finished on a live worker; whatever kept the dead worker's pid (the corrupt
+    # recording fails at once, maybe during the half-second wait) was finished before the kill
+    keys = killed["keys"]
+    queued = [t for t in df["test_id"] if any(f"bayescrash-fleet-{t}-" in k for k in keys)]
+    done_ns = {
+        t: (tmp_path / "out" / "tests" / t / "done.json").stat().st_mtime_ns for t in df["test_id"]
+    }
+    rerun = [t for t in queued if done_ns[t] > killed["at_ns"]]
+    assert rerun, (killed, done_ns)
+    pid = df.set_index("test_id")["worker_pid"]
+    assert killed["pid"] not in set(pid.loc[rerun])
+    assert all(done_ns[t] <= killed["at_ns"] for t in pid.index[pid == killed["pid"]])
     assert len(list((tmp_path / "out").glob("tests/*/done.json"))) == 5
 
 
