@@ -10,7 +10,7 @@ recording's). See docs/calibration.md#predictions-at-the-recorded-sensor.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -22,7 +22,13 @@ from bayescrash.propagation.occupant import olc_from_kinematics
 from bayescrash.signal import cfc_filter
 from bayescrash.signal.grid import TimeGrid
 
-__all__ = ["SENSOR_METRICS", "SensorKinematics", "sensor_kinematics", "sensor_metrics"]
+__all__ = [
+    "SENSOR_METRICS",
+    "SensorKinematics",
+    "conditioning_likelihood",
+    "sensor_kinematics",
+    "sensor_metrics",
+]
 
 #: Metrics of :func:`sensor_metrics`.
 SENSOR_METRICS: tuple[str, ...] = (
@@ -50,6 +56,13 @@ DISCREPANCY_STEP_S = 1e-3
 #: which the discrepancy is unconditioned and its integral wanders (the crush would be
 #: read where the wandering velocity is lowest, up to 0.1 s x 2.5 m/s later).
 REBOUND_SEARCH_END_S = 0.2
+#: Spacing (s) of the acceleration samples the discrepancy is conditioned on. The
+#: likelihood compares every ``1 / (4 CFC)`` (4 ms for CFC60: enough to learn the
+#: parameters, whose pulse is 50-100 ms long), but a CFC60 peak falls up to 2 ms from
+#: the nearest of those samples and the conditioned discrepancy, smooth between them,
+#: cut the recorded peak by a median 3.7% (data/truth/calibration, 2026-12-20). At 1 ms
+#: the prediction reads the recorded pulse within 0.1% of its peak.
+CONDITION_STEP_S = 1e-3
 #: Draws conditioned at once (bounds memory: batch x g x g doubles).
 BATCH = 16
 
@@ -217,8 +230,28 @@ def _advance(x: np.ndarray, delay: np.ndarray, dt: float) -> np.ndarray:
     return (1.0 - w) * np.take_along_axis(x, i0, axis=1) + w * np.take_along_axis(x, i1, axis=1)
 
 
+def conditioning_likelihood(likelihood: CrashLikelihood) -> CrashLikelihood:
+    """The likelihood with its acceleration samples every :data:`CONDITION_STEP_S`.
+
+    The same model, observations, filters, velocity samples and noise model (so the
+    same parameter vector) with a finer comparison grid: the data the discrepancy is
+    conditioned on for a prediction at the sensor. ``likelihood`` itself when it
+    already compares that often.
+    """
+    if likelihood.step * likelihood.dt <= CONDITION_STEP_S * (1.0 + 1e-9):
+        return likelihood
+    config = replace(likelihood.config, decimate_s=CONDITION_STEP_S)
+    return CrashLikelihood(likelihood.model, likelihood.observations, config)
+
+
 def _discrepancy(likelihood, ch, theta, times, rng) -> np.ndarray:
-    """One conditioned acceleration-discrepancy draw per set on ``times`` (0 before t_ref)."""
+    """One conditioned acceleration-discrepancy draw per set on ``times`` (0 before t_ref).
+
+    Conditioned on the channel's residual every :data:`CONDITION_STEP_S` (and its
+    velocity samples), under the discrepancy parameters the coarser fit learnt.
+    """
+    likelihood = conditioning_likelihood(likelihood)
+    ch = next(c for c in likelihood.channels if c.obs.channel_id == ch.obs.channel_id)
     t_ref = ch.noise.layout.t_ref
     coarse = np.arange(t_ref, times[-1] + DISCREPANCY_STEP_S, DISCREPANCY_STEP_S)
     after = times >= t_ref

@@ -1,15 +1,19 @@
-"""Model-form allowance of the predicted barrier force: fitted on one set, scored on another.
+"""Model-form allowance of predicted quantities: fitted on one set, scored on another.
 
 The diagnosis predicts the barrier force from the lumped model's posterior: its interval
 is as wide as the parameters' uncertainty, but the two-mass force differs from a real
-front's by more than that (docs/calibration.md#model-form-allowance-of-the-barrier-force).
-This script measures how much, with the truth simulator's load cells as the reference:
+front's by more than that. Its predictions at the compartment sensor (model plus
+conditioned discrepancy) read the recorded pulse closely, but the recording is not the
+structure (mount, anti-alias filter) and the permanent crush read at the end of the
+rebound is not the crush after springback (docs/calibration.md#model-form-allowance).
+This script measures how much, with the truth simulator's truths as the reference:
 
 ``run``: diagnose every recording of SET_DIR with the defaults (or ``--channel ...``)
-and append, per recording, the reported 90% interval and median of the barrier force
-peak and of its time (``predicted.spreads``), the named mechanisms and the truth's
-CFC60 peak and time (read after the diagnosis), to OUT (JSON lines; a rerun skips the
-recordings already there).
+and append, per recording, the reported 90% interval and mean of the barrier force
+peak and of its time (``predicted.spreads``) and of the compartment sensor's metrics
+(``predicted.at_sensor``), the named mechanisms and the truths (the barrier force's
+CFC60 peak and time; the quantities of ``SENSOR_TRUTH``; read after the diagnosis),
+to OUT (JSON lines; a rerun skips the recordings already there).
 
 ``fit``: the split-conformal corrections (conformalized quantile regression, Romano,
 Patterson and Candes 2019) of those intervals, per channel configuration, written to
@@ -20,10 +24,10 @@ Patterson and Candes 2019) of those intervals, per channel configuration, writte
 the bundled corrections, on another set (the report set ``data/truth/calibration``),
 by configuration.
 
-    OPENBLAS_NUM_THREADS=1 python benchmarks/barrier_allowance.py run SET_DIR --out F.jsonl
+    OPENBLAS_NUM_THREADS=1 python benchmarks/model_form_allowance.py run SET_DIR --out F.jsonl
         [--channel body:m2 --channel engine:m1] [--jobs 2] [--limit N]
-    python benchmarks/barrier_allowance.py fit F.jsonl [G.jsonl ...] [--source TEXT]
-    python benchmarks/barrier_allowance.py score F.jsonl [G.jsonl ...]
+    python benchmarks/model_form_allowance.py fit F.jsonl [G.jsonl ...] [--source TEXT]
+    python benchmarks/model_form_allowance.py score F.jsonl [G.jsonl ...]
 """
 
 from __future__ import annotations
@@ -40,11 +44,21 @@ from pathlib import Path
 import numpy as np
 from truth_coverage import truth_barrier
 
-QUANTITIES = ("barrier_force_peak_N", "barrier_force_peak_time_s")
+BARRIER_QUANTITIES = ("barrier_force_peak_N", "barrier_force_peak_time_s")
+#: At-sensor metric of the compartment channel -> the truth file's quantity.
+SENSOR_TRUTH = {
+    "peak_decel_mps2": "peak_compartment_decel_mps2",
+    "dynamic_crush_m": "dynamic_crush_m",
+    "crush_at_rebound_end_m": "permanent_crush_m",
+    "rebound_velocity_mps": "rebound_velocity_mps",
+    "olc_mps2": "olc_mps2",
+    "time_zero_velocity_s": "time_zero_velocity_recording_clock_s",
+}
+QUANTITIES = BARRIER_QUANTITIES + tuple(f"at_sensor.{m}" for m in SENSOR_TRUTH)
 
 
 def run_one(path: str, channels: list[str] | None) -> dict:
-    """Diagnose one recording; its barrier-force intervals and the truth's values."""
+    """Diagnose one recording; its predicted intervals and the truth's values."""
     from bayescrash.diagnosis.run import diagnose_recording
     from bayescrash.propagation.model_form import channel_configuration
 
@@ -59,10 +73,24 @@ def run_one(path: str, channels: list[str] | None) -> dict:
         "mechanisms": list(d.ranking.mechanisms),
         "wall_s": time.perf_counter() - start,
     }
-    for q, t in zip(QUANTITIES, ("peak_N", "peak_time_s"), strict=True):
+    for q, t in zip(BARRIER_QUANTITIES, ("peak_N", "peak_time_s"), strict=True):
         s = pred["spreads"][q]
         row[q] = {"q05": s["q05"], "q95": s["q95"], "mean": s["mean"], "truth": truth[t]}
+    sensors = [v for v in pred["at_sensor"].values() if v["mass"] == "m2"]
+    if sensors:
+        truths = json.loads(Path(path).with_suffix(".truth.json").read_text())
+        for metric, key in SENSOR_TRUTH.items():
+            s = sensors[0][metric]
+            row[f"at_sensor.{metric}"] = {"q05": s["q05"], "q95": s["q95"], "mean": s["mean"],
+                                          "truth": truths[key]}  # fmt: skip
     return row
+
+
+def _finite(entry: dict | None) -> bool:
+    """Whether a row has this quantity with a finite interval and truth."""
+    if entry is None:
+        return False
+    return all(entry[k] is not None and np.isfinite(entry[k]) for k in ("q05", "q95", "truth"))
 
 
 def read_rows(files: list[str]) -> list[dict]:
@@ -108,7 +136,9 @@ def cmd_fit(args) -> int:
     for q in QUANTITIES:
         table["corrections"][q] = {}
         for cfg in sorted({r["configuration"] for r in rows}):
-            sel = [r[q] for r in rows if r["configuration"] == cfg]
+            sel = [r[q] for r in rows if r["configuration"] == cfg and _finite(r.get(q))]
+            if not sel:
+                continue
             fwd = SCALES[q][0]
             lo, hi, y = (fwd(np.array([s[k] for s in sel])) for k in ("q05", "q95", "truth"))
             corr = conformal_correction(lo, hi, y, TARGET_COVERAGE)
@@ -127,7 +157,9 @@ def cmd_score(args) -> int:
     result = {}
     for q in QUANTITIES:
         for cfg in sorted({r["configuration"] for r in rows}):
-            sel = [r[q] for r in rows if r["configuration"] == cfg]
+            sel = [r[q] for r in rows if r["configuration"] == cfg and _finite(r.get(q))]
+            if not sel:
+                continue
             y = np.array([s["truth"] for s in sel])
             raw = np.mean([s["q05"] <= s["truth"] <= s["q95"] for s in sel])
             # the bundled corrections (fitted on another set) applied to these intervals
@@ -150,7 +182,7 @@ def cmd_score(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="cmd", required=True)
-    r = sub.add_parser("run", help="diagnose a set and record the barrier-force intervals")
+    r = sub.add_parser("run", help="diagnose a set and record the predicted intervals")
     r.add_argument("set_dir")
     r.add_argument("--out", required=True)
     r.add_argument("--channel", action="append", default=None)
