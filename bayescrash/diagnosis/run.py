@@ -221,7 +221,8 @@ def predicted_quantities(fit: CandidateFit, rng: np.random.Generator, n_draws: i
     ``at_sensor`` adds, per fitted channel of a mass, the pulse metrics at that sensor
     with the discrepancy the recording showed (:func:`sensor_predictions`);
     ``model_form`` the barrier force's intervals widened by the model-form allowance
-    fitted on a development set (:mod:`bayescrash.propagation.model_form`).
+    fitted on a development set (:mod:`bayescrash.propagation.model_form`; the
+    at-sensor metrics carry theirs in their own block).
     """
     lik = fit.likelihood
     draws = fit.theta_draws if fit.theta_draws is not None else fit.theta_map[None, :]
@@ -253,7 +254,7 @@ def predicted_quantities(fit: CandidateFit, rng: np.random.Generator, n_draws: i
     }
     config = channel_configuration(lik)
     model_form = {}
-    for name in SCALES:
+    for name in (q for q in SCALES if q in spreads):
         widened = allowance(name, config, spreads[name]["q05"], spreads[name]["q95"])
         if widened is not None:
             model_form[name] = widened
@@ -278,16 +279,25 @@ def sensor_predictions(
 
     The Kennedy-O'Hagan prediction of the tested car where the channel was recorded
     (:mod:`bayescrash.propagation.sensor`), keyed by observation name; empty unless
-    the noise model has a discrepancy (``gp``).
+    the noise model has a discrepancy (``gp``). A compartment (``m2``) channel's block
+    adds ``model_form``: its metrics' intervals widened by the model-form allowance
+    (:mod:`bayescrash.propagation.model_form`), where one was fitted.
     """
     out = {}
+    config = channel_configuration(lik)
     for ch in lik.channels:
         if ch.obs.mass not in ("m1", "m2") or not isinstance(ch.noise, GPDiscrepancy):
             continue
         kin = sensor_kinematics(lik, theta, rng, ch.obs.channel_id, end_s=SENSOR_END_S)
-        met = sensor_metrics(kin)
-        out[ch.obs.name] = {"mass": ch.obs.mass, **{k: describe(v, SCHEMA_STATS)
-                                                    for k, v in met.items()}}  # fmt: skip
+        met = {k: describe(v, SCHEMA_STATS) for k, v in sensor_metrics(kin).items()}
+        block = {"mass": ch.obs.mass, **met}
+        if ch.obs.mass == "m2":  # the allowance was fitted at a compartment sensor
+            widened = {k: allowance(f"at_sensor.{k}", config, s["q05"], s["q95"])
+                       for k, s in met.items()}  # fmt: skip
+            widened = {k: w for k, w in widened.items() if w is not None}
+            if widened:
+                block["model_form"] = widened
+        out[ch.obs.name] = block
     return out
 
 

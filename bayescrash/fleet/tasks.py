@@ -232,7 +232,9 @@ def _diagnose(spec: TaskSpec, out: Path) -> tuple[dict, list[str]]:
     _flatten_stats(row, "pred_", s["predicted"].get("spreads", {}))
     _flatten_stats(row, "model_form_", s["predicted"].get("model_form", {}))
     for name, block in s["predicted"].get("at_sensor", {}).items():
-        _flatten_stats(row, f"sensor_{name}_", {k: v for k, v in block.items() if k != "mass"})
+        metrics = {k: v for k, v in block.items() if k not in ("mass", "model_form")}
+        _flatten_stats(row, f"sensor_{name}_", metrics)
+        _flatten_stats(row, f"model_form_sensor_{name}_", block.get("model_form", {}))
     _ratings(row, s)
     if spec.reporter is not None:
         outputs += list(spec.reporter("diagnose", result, s, out))

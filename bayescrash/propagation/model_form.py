@@ -1,10 +1,12 @@
-"""Model-form allowance of predictions that no channel of the recording checks.
+"""Model-form allowance of predicted quantities, fitted where the truth is known.
 
 A posterior interval of the lumped model's barrier force is as wide as the parameters'
-uncertainty; the two-mass force differs from a real front's by more. The allowance
-widens the reported 90% interval by a split-conformal correction (conformalized
-quantile regression) fitted on a development set where the truth is known. See
-docs/calibration.md#model-form-allowance-of-the-barrier-force.
+uncertainty; the two-mass force differs from a real front's by more. At the compartment
+sensor the prediction reads the recorded pulse, yet the recording is not the structure
+(mount, anti-alias filter) and the crush at the end of the rebound is not the crush
+after springback. The allowance widens each reported 90% interval by a split-conformal
+correction (conformalized quantile regression) fitted on a development set where the
+truth is known. See docs/calibration.md#model-form-allowance.
 """
 
 from __future__ import annotations
@@ -37,11 +39,20 @@ def _identity(x):
     return x
 
 
-#: Scale on which each quantity's interval is widened: (forward, inverse). A force
-#: peak errs in proportion (log scale), a time in milliseconds (linear).
+#: Scale on which each quantity's interval is widened: (forward, inverse). A peak
+#: force or deceleration and the OLC err in proportion (log scale); a time, a crush and
+#: a speed by an amount (linear; the widened interval does not go below zero). The
+#: ``at_sensor.`` quantities are metrics of :mod:`bayescrash.propagation.sensor` at a
+#: compartment (``m2``) channel.
 SCALES: dict[str, tuple[Callable, Callable]] = {
     "barrier_force_peak_N": (np.log, np.exp),
     "barrier_force_peak_time_s": (_identity, _identity),
+    "at_sensor.peak_decel_mps2": (np.log, np.exp),
+    "at_sensor.dynamic_crush_m": (_identity, _identity),
+    "at_sensor.crush_at_rebound_end_m": (_identity, _identity),
+    "at_sensor.rebound_velocity_mps": (_identity, _identity),
+    "at_sensor.olc_mps2": (np.log, np.exp),
+    "at_sensor.time_zero_velocity_s": (_identity, _identity),
 }
 
 
@@ -94,7 +105,7 @@ def allowance(quantity: str, configuration: str, q05: float, q95: float) -> dict
     Returns
     -------
     dict or None
-        ``q05``, ``q95`` (widened; a time is not put before contact), the
+        ``q05``, ``q95`` (widened; on the linear scale not below zero), the
         ``correction`` on its ``scale``, the number ``n`` of development cases it was
         fitted on and ``fitted_on`` (their provenance); None when no correction was
         fitted for this quantity and configuration.
@@ -105,8 +116,10 @@ def allowance(quantity: str, configuration: str, q05: float, q95: float) -> dict
         return None
     fwd, inv = SCALES[quantity]
     q = max(float(entry["correction"]), 0.0)  # an allowance widens, never narrows
+    if not (math.isfinite(q05) and math.isfinite(q95)):
+        return None
     lo, hi = float(inv(fwd(q05) - q)), float(inv(fwd(q95) + q))
-    if quantity.endswith("_time_s"):
+    if fwd is _identity:
         lo = max(lo, 0.0)
     return {
         "q05": lo,

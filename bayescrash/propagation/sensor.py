@@ -52,9 +52,10 @@ CHAIN_DELAY_S: tuple[float, float] = (0.0, 3.0e-4)
 #: discrepancy correlates over about 3.6 ms, disc_time / sqrt(5)).
 DISCREPANCY_STEP_S = 1e-3
 #: Latest time (s, recording clock) searched for the end of the rebound, the most negative
-#: velocity at which ``crush_at_rebound_end_m`` is read: the diagnosis window's end, after
-#: which the discrepancy is unconditioned and its integral wanders (the crush would be
-#: read where the wandering velocity is lowest, up to 0.1 s x 2.5 m/s later).
+#: velocity (the rebound speed) at which ``crush_at_rebound_end_m`` is read: the diagnosis
+#: window's end, after which the discrepancy is unconditioned and its integral wanders
+#: (the crush would be read where the wandering velocity is lowest, up to 0.1 s x 2.5
+#: m/s later).
 REBOUND_SEARCH_END_S = 0.2
 #: Spacing (s) of the acceleration samples the discrepancy is conditioned on. The
 #: likelihood compares every ``1 / (4 CFC)`` (4 ms for CFC60: enough to learn the
@@ -280,7 +281,9 @@ def sensor_metrics(
 
     - ``peak_decel_mps2``: largest filtered deceleration, ``max(-a)`` (positive);
     - ``dynamic_crush_m``: largest displacement since first contact;
-    - ``rebound_velocity_mps``: largest rearward speed, ``max(0, -min v)``;
+    - ``rebound_velocity_mps``: largest rearward speed up to ``rebound_end_s``,
+      ``max(0, -min v)`` (later the discrepancy is its prior's and the velocity wanders
+      by about its amplitude: a free car keeps the speed it left the barrier with);
     - ``olc_mps2``: Euro NCAP OLC of the velocity and displacement from contact
       (NaN when the record ends first);
     - ``time_zero_velocity_s``: first time the velocity reaches zero (recording clock;
@@ -307,7 +310,7 @@ def sensor_metrics(
     return {
         "peak_decel_mps2": np.max(-kin.accel, axis=1),
         "dynamic_crush_m": np.max(x, axis=1),
-        "rebound_velocity_mps": np.maximum(0.0, -np.min(v, axis=1)),
+        "rebound_velocity_mps": np.maximum(0.0, -v[np.arange(n_draws), rebound_end]),
         "olc_mps2": olc_from_kinematics(v, x, kin.dt, kin.v0)["olc_mps2"],
         "time_zero_velocity_s": t_zero,
         "crush_at_rebound_end_m": x[np.arange(n_draws), rebound_end],

@@ -361,16 +361,28 @@ def write_report(diagnosis, summary: dict, out_dir: Path) -> dict[str, Path]:
             "a lower bound on the model-form error (docs/calibration.md)",
         )
     for name, block in pred.get("at_sensor", {}).items():
-        doc.table(
-            ["at the sensor", "mean", "q05", "q95"],
-            [[k, v["mean"], v["q05"], v["q95"]] for k, v in block.items() if k != "mass"],
+        widened = block.get("model_form", {})
+        metrics = {k: v for k, v in block.items() if k not in ("mass", "model_form")}
+        header = ["at the sensor", "mean", "q05", "q95"]
+        rows = [[k, v["mean"], v["q05"], v["q95"]] for k, v in metrics.items()]
+        caption = (
             f"Channel {name} ({block['mass']}): the model plus the discrepancy this recording "
             "showed, the prediction of the tested car at that sensor (not of a design change), "
             "advanced by a draw of the data-acquisition chain's delay (0-0.3 ms; a delay L "
             "adds v0 L to the integrated crush). crush_at_rebound_end_m, the displacement "
-            "when the barrier stops pushing, estimates the permanent crush from above. A peak "
-            "between two comparison points is rounded low: read the peak deceleration off the "
-            "recording (docs/calibration.md)",
+            "when the barrier stops pushing, estimates the permanent crush"
         )
+        if widened:
+            any_entry = next(iter(widened.values()))
+            header += ["q05 with allowance", "q95 with allowance"]
+            rows = [r + ([widened[r[0]]["q05"], widened[r[0]]["q95"]] if r[0] in widened
+                         else ["", ""]) for r in rows]  # fmt: skip
+            caption += (
+                "; the last two columns widen the interval by the model-form allowance fitted "
+                f"on {any_entry['n']} simulated cars with this channel configuration (the "
+                "structure is not the recording: mount, anti-alias filter; the front springs "
+                "back after the rebound)"
+            )
+        doc.table(header, rows, caption + " (docs/calibration.md#model-form-allowance)")
     paths.update(write_document(doc, out_dir))
     return paths

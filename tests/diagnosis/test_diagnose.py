@@ -170,6 +170,18 @@ def test_report_says_how_each_posterior_was_sampled(separation_diagnosis, tmp_pa
         assert w["q05"] <= spreads[name]["q05"] and w["q95"] >= spreads[name]["q95"]
         assert w["n"] >= 20 and w["correction"] >= 0
     assert "with the model-form allowance" in md
+    # and the compartment sensor's metrics, in their own block
+    block = summary["predicted"]["at_sensor"]["acc_m2"]
+    assert {"peak_decel_mps2", "crush_at_rebound_end_m", "olc_mps2"} <= set(block["model_form"])
+    for name, w in block["model_form"].items():
+        assert w["q05"] <= block[name]["q05"] and w["q95"] >= block[name]["q95"]
+        assert w["n"] >= 20 and w["correction"] >= 0
+    # the permanent crush's allowance is centimetres (the front springs back after the
+    # rebound), the peak's a fraction of a per cent (the recording is read at 1 ms)
+    crush = block["model_form"]["crush_at_rebound_end_m"]
+    assert 0.02 < crush["correction"] < 0.3 and crush["scale"] == "linear"
+    assert 0 < block["model_form"]["peak_decel_mps2"]["correction"] < 0.01
+    assert "q95 with allowance" in md
 
 
 def test_cli_bad_input(tmp_path, capsys):

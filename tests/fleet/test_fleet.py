@@ -234,6 +234,13 @@ def test_diagnose_fleet_rows_carry_verdict_mechanisms_and_predictions(tmp_path, 
     # a compartment-channel fit: the barrier force peak with the model-form allowance
     assert good["model_form_barrier_force_peak_N_q05"] <= good["pred_barrier_force_peak_N_q05"]
     assert good["model_form_barrier_force_peak_N_q95"] >= good["pred_barrier_force_peak_N_q95"]
+    # and the compartment sensor's permanent crush with its allowance
+    crush = [k[: -len("_q05")] for k in good if k.startswith("model_form_sensor_")
+             and k.endswith("crush_at_rebound_end_m_q05")]  # fmt: skip
+    assert len(crush) == 1, sorted(good)
+    sensor = crush[0].replace("model_form_sensor_", "sensor_")
+    assert good[f"{crush[0]}_q05"] <= good[f"{sensor}_q05"]
+    assert good[f"{crush[0]}_q95"] > good[f"{sensor}_q95"]
     assert (tmp_path / "out" / "tests" / "t00" / "diagnosis.json").is_file()
     assert (tmp_path / "out" / "tests" / "t00" / "report.html").is_file()
     assert "Mechanisms found" in (tmp_path / "out" / "report.html").read_text()

@@ -52,6 +52,7 @@ def table(monkeypatch):
                 "compartment": {"correction": 0.015, "n": 20},
                 "engine": {"correction": -0.002, "n": 20},
             },
+            "at_sensor.crush_at_rebound_end_m": {"compartment": {"correction": 0.03, "n": 20}},
         },
     }
     monkeypatch.setattr(model_form, "_table", lambda: fitted)
@@ -68,6 +69,10 @@ def test_allowance_widens_on_its_scale(table):
     e = allowance("barrier_force_peak_time_s", "engine", 0.040, 0.050)
     assert (e["q05"], e["q95"], e["correction"]) == (0.040, 0.050, 0.0)
     assert allowance("barrier_force_peak_N", "compartment+engine", 1.0, 2.0) is None
+    # a crush widens in metres and not below zero; an interval that is not finite has none
+    c = allowance("at_sensor.crush_at_rebound_end_m", "compartment", 0.02, 0.40)
+    assert (c["q05"], c["q95"], c["scale"]) == (0.0, pytest.approx(0.43), "linear")
+    assert allowance("at_sensor.crush_at_rebound_end_m", "compartment", np.nan, 0.4) is None
 
 
 def test_channel_configuration():

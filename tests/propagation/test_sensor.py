@@ -170,6 +170,42 @@ def test_correction_brings_the_prediction_to_the_recording(likelihood):
     np.testing.assert_array_equal(fixed.accel[:, pre], plain.accel[:, pre])
 
 
+def test_the_peak_is_read_between_the_likelihoods_comparison_points(likelihood, monkeypatch):
+    """Known truth: truthsim's CFC60 peak of the structure's acceleration at the sensor.
+
+    The likelihood compares every 4 ms (CFC60); the discrepancy conditioned on those
+    samples alone rounds cal_000's peak 6% low, conditioned every 1 ms it reads it.
+    """
+    import json
+
+    import bayescrash.propagation.sensor as sensor
+
+    truth = json.loads((ROOT / "data" / "truth" / "calibration" / "cal_000.truth.json")
+                       .read_text())["peak_compartment_decel_mps2"]  # fmt: skip
+    values = {"k1": 9e5, "k2": 6e5, "c1": 2e4, "c2": 1e4}
+    theta = np.array([[values.get(n, 0.5 if n.startswith("disc_sd") else 0.008)
+                       for n in likelihood.parameter_names]] * 16)  # fmt: skip
+    assert likelihood.step * likelihood.dt == pytest.approx(0.004)
+    fine = sensor_metrics(sensor_kinematics(likelihood, theta, np.random.default_rng(0)))
+    # the recording adds noise, a mount and an anti-alias filter: 0.1-0.2% on this peak
+    np.testing.assert_allclose(fine["peak_decel_mps2"], truth, rtol=0.005)
+    monkeypatch.setattr(sensor, "CONDITION_STEP_S", 0.004)
+    coarse = sensor_metrics(sensor_kinematics(likelihood, theta, np.random.default_rng(0)))
+    assert np.median(coarse["peak_decel_mps2"]) < 0.97 * truth
+
+
+def test_conditioning_likelihood_keeps_the_parameters(likelihood):
+    from bayescrash.propagation.sensor import CONDITION_STEP_S, conditioning_likelihood
+
+    fine = conditioning_likelihood(likelihood)
+    assert fine.step * fine.dt == pytest.approx(CONDITION_STEP_S)
+    assert fine.parameter_names == likelihood.parameter_names
+    assert fine.sim_grid == likelihood.sim_grid
+    assert fine.channels[0].data.size > 3.5 * likelihood.channels[0].data.size
+    # already fine enough: the same object
+    assert conditioning_likelihood(fine) is fine
+
+
 def test_correction_needs_the_gp_noise_model():
     rec = load_recording(ROOT / "data" / "truth" / "calibration" / "cal_000.csv")
     obs = observations_from_recording(rec, None, (-0.02, 0.2))
@@ -222,9 +258,9 @@ def test_crush_at_the_end_of_the_rebound():
     met = sensor_metrics(rebound_pulse(a, v0, vr))
     assert met["dynamic_crush_m"][0] == pytest.approx(v0**2 / (2 * a), rel=1e-3)
     assert met["crush_at_rebound_end_m"][0] == pytest.approx((v0**2 - vr**2) / (2 * a), rel=2e-3)
-    # the crush is read before REBOUND_SEARCH_END_S (0.2 s), not at the late drift,
-    # which the largest rearward speed does include
-    assert met["rebound_velocity_mps"][0] == pytest.approx(vr + 1.0, abs=1e-9)
+    # the crush and the rebound speed are read before REBOUND_SEARCH_END_S (0.2 s), not
+    # at the late drift (an unconditioned discrepancy's wander)
+    assert met["rebound_velocity_mps"][0] == pytest.approx(vr, abs=1e-9)
 
 
 def test_chain_delay_takes_v0_times_delay_off_the_crush(likelihood):
