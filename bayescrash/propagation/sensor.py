@@ -11,6 +11,7 @@ recording's). See docs/calibration.md#predictions-at-the-recorded-sensor.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from weakref import WeakKeyDictionary
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -66,6 +67,8 @@ REBOUND_SEARCH_END_S = 0.2
 CONDITION_STEP_S = 1e-3
 #: Draws conditioned at once (bounds memory: batch x g x g doubles).
 BATCH = 16
+#: The conditioning likelihood of each likelihood predicted from (freed with it).
+_CONDITIONING: WeakKeyDictionary = WeakKeyDictionary()
 
 
 @dataclass(frozen=True)
@@ -241,8 +244,12 @@ def conditioning_likelihood(likelihood: CrashLikelihood) -> CrashLikelihood:
     """
     if likelihood.step * likelihood.dt <= CONDITION_STEP_S * (1.0 + 1e-9):
         return likelihood
-    config = replace(likelihood.config, decimate_s=CONDITION_STEP_S)
-    return CrashLikelihood(likelihood.model, likelihood.observations, config)
+    if likelihood not in _CONDITIONING:  # built once per likelihood, for all its channels
+        config = replace(likelihood.config, decimate_s=CONDITION_STEP_S)
+        _CONDITIONING[likelihood] = CrashLikelihood(
+            likelihood.model, likelihood.observations, config
+        )
+    return _CONDITIONING[likelihood]
 
 
 def _discrepancy(likelihood, ch, theta, times, rng) -> np.ndarray:

@@ -198,6 +198,7 @@ def test_conditioning_likelihood_keeps_the_parameters(likelihood):
     from bayescrash.propagation.sensor import CONDITION_STEP_S, conditioning_likelihood
 
     fine = conditioning_likelihood(likelihood)
+    assert conditioning_likelihood(likelihood) is fine  # built once, for every channel
     assert fine.step * fine.dt == pytest.approx(CONDITION_STEP_S)
     assert fine.parameter_names == likelihood.parameter_names
     assert fine.sim_grid == likelihood.sim_grid
