@@ -208,6 +208,7 @@ def _calibrate(spec: TaskSpec, out: Path) -> tuple[dict, list[str]]:
 
 def _diagnose(spec: TaskSpec, out: Path) -> tuple[dict, list[str]]:
     from bayescrash.diagnosis.run import diagnose_recording
+    from bayescrash.propagation.sensor import SENSOR_METRICS
 
     o = _options(spec)
     with warnings.catch_warnings():
@@ -232,8 +233,7 @@ def _diagnose(spec: TaskSpec, out: Path) -> tuple[dict, list[str]]:
     _flatten_stats(row, "pred_", s["predicted"].get("spreads", {}))
     _flatten_stats(row, "model_form_", s["predicted"].get("model_form", {}))
     for name, block in s["predicted"].get("at_sensor", {}).items():
-        metrics = {k: v for k, v in block.items() if k not in ("mass", "model_form")}
-        _flatten_stats(row, f"sensor_{name}_", metrics)
+        _flatten_stats(row, f"sensor_{name}_", {k: block[k] for k in SENSOR_METRICS})
         _flatten_stats(row, f"model_form_sensor_{name}_", block.get("model_form", {}))
     _ratings(row, s)
     if spec.reporter is not None:

@@ -12,6 +12,7 @@ import numpy as np
 
 from bayescrash.diagnosis import checks
 from bayescrash.inference.convergence import RULE
+from bayescrash.propagation.sensor import SENSOR_METRICS
 from bayescrash.report.calibration import RATING_KEYS
 from bayescrash.report.html import Document, write_document
 from bayescrash.signal.kinematics import integrate_displacement, integrate_velocity
@@ -362,9 +363,8 @@ def write_report(diagnosis, summary: dict, out_dir: Path) -> dict[str, Path]:
         )
     for name, block in pred.get("at_sensor", {}).items():
         widened = block.get("model_form", {})
-        metrics = {k: v for k, v in block.items() if k not in ("mass", "model_form")}
         header = ["at the sensor", "mean", "q05", "q95"]
-        rows = [[k, v["mean"], v["q05"], v["q95"]] for k, v in metrics.items()]
+        rows = [[k, block[k]["mean"], block[k]["q05"], block[k]["q95"]] for k in SENSOR_METRICS]
         caption = (
             f"Channel {name} ({block['mass']}): the model plus the discrepancy this recording "
             "showed, the prediction of the tested car at that sensor (not of a design change), "
