@@ -83,7 +83,8 @@ class SensorKinematics:
         Acceleration (m/s^2, negative while decelerating) filtered as the channel's
         data are (its prefilter, then the likelihood's CFC).
     velocity, displacement : ndarray, shape (n_draws, n)
-        Velocity (m/s) and forward displacement (m) of the mass.
+        Velocity (m/s) and forward displacement (m) of the mass as its channel sees
+        it: integrated from the recorded acceleration when a sensor filter is named.
     contact_index : ndarray of int, shape (n_draws,)
         First sample at or after each draw's first contact: the model's contact time,
         or with the discrepancy the earlier of it and the recording's time zero.
@@ -184,6 +185,12 @@ def sensor_kinematics(
         accel = cfc_filter(accel, grid.dt_s, f)
     velocity = np.array(resp[f"v{mass}"], dtype=float)
     displacement = np.array(resp[f"x{mass}"], dtype=float)
+    if any(ext.describes_recording and ext.has_transform() for ext in model.extensions):
+        # a named sensor filter lags the acceleration the channel records, and the
+        # discrepancy is fitted against that: the velocity and crush are its integrals
+        # (the mass's own, unlagged, would mix two clocks)
+        velocity = velocity[:, :1] + _cumtrapz(np.asarray(resp[f"a{mass}"], dtype=float), grid.dt_s)
+        displacement = displacement[:, :1] + _cumtrapz(velocity, grid.dt_s)
     if discrepancy:
         d_a = _discrepancy(likelihood, ch, theta, grid.times, rng)
         d_v = _cumtrapz(d_a, grid.dt_s)

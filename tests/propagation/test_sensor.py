@@ -8,6 +8,7 @@ deceleration for the metrics.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -287,3 +288,35 @@ def test_chain_delay_takes_v0_times_delay_off_the_crush(likelihood):
     assert 0.0 <= spread.delay_s.min() < 0.5e-4 and 2.5e-4 < spread.delay_s.max() <= 3e-4
     with pytest.raises(InvalidParameterError, match="chain_delay_s"):
         sensor_kinematics(likelihood, theta, np.random.default_rng(0), chain_delay_s=(2e-4, 1e-4))
+
+
+def test_a_sensor_lag_the_recording_does_not_have_leaves_its_kinematics_as_recorded():
+    """Known truth: truthsim's kinematics of the structure at cal_000's compartment sensor.
+
+    The recording has no lag; a model that names a 3 ms one (as the diagnosis does
+    where a front builds its force slowly) must still predict what the channel shows:
+    the discrepancy is fitted against the lagged pulse, so the velocity and crush are
+    integrated from it, not from the mass's unlagged motion (a mix of the two clocks
+    put this crush 20 mm low).
+    """
+    path = ROOT / "data" / "truth" / "calibration" / "cal_000.csv"
+    rec = load_recording(path)
+    truth = json.loads(path.with_suffix(".truth.json").read_text())
+    values = {"k1": 9e5, "k2": 6e5, "c1": 2e4, "c2": 1e4, "filter_tau_s": 0.003}
+
+    def metrics(extensions):
+        obs = observations_from_recording(rec, None, (-0.02, 0.2))
+        model = CrashModel(Vehicle.from_metadata(rec.metadata), extensions)
+        lik = CrashLikelihood(model, obs, LikelihoodConfig())
+        theta = np.array([[values.get(n, 0.5 if n.startswith("disc_sd") else 0.008)
+                           for n in lik.parameter_names]] * 8)  # fmt: skip
+        kin = sensor_kinematics(lik, theta, np.random.default_rng(0), chain_delay_s=(0.0, 0.0))
+        return {k: float(np.median(v)) for k, v in sensor_metrics(kin).items()}
+
+    plain, lagged = metrics([]), metrics(["sensor_filter"])
+    for key, tol in (("peak_decel_mps2", 2.0), ("dynamic_crush_m", 0.003),
+                     ("crush_at_rebound_end_m", 0.003), ("rebound_velocity_mps", 0.02),
+                     ("olc_mps2", 2.0)):  # fmt: skip
+        assert lagged[key] == pytest.approx(plain[key], abs=tol), key
+    assert lagged["dynamic_crush_m"] == pytest.approx(truth["dynamic_crush_m"], abs=0.005)
+    assert lagged["rebound_velocity_mps"] == pytest.approx(truth["rebound_velocity_mps"], abs=0.1)
