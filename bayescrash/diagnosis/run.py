@@ -31,7 +31,13 @@ from bayescrash.inference.summary import SCHEMA_STATS, describe
 from bayescrash.model.physics import get_extension, registered_names
 from bayescrash.model.vehicle import Vehicle
 from bayescrash.propagation.model_form import SCALES, allowance, channel_configuration
-from bayescrash.propagation.sensor import sensor_kinematics, sensor_metrics
+from bayescrash.propagation.occupant import RestraintPriors
+from bayescrash.propagation.sensor import (
+    SensorKinematics,
+    sensor_kinematics,
+    sensor_metrics,
+    sensor_occupant_loads,
+)
 from bayescrash.recordings import Recording
 from bayescrash.signal import cfc_filter
 from bayescrash.signal.grid import TimeGrid
@@ -291,13 +297,31 @@ def sensor_predictions(
         kin = sensor_kinematics(lik, theta, rng, ch.obs.channel_id, end_s=SENSOR_END_S)
         met = {k: describe(v, SCHEMA_STATS) for k, v in sensor_metrics(kin).items()}
         block = {"mass": ch.obs.mass, **met}
-        if ch.obs.mass == "m2":  # the allowance was fitted at a compartment sensor
+        if ch.obs.mass == "m2":  # the compartment: occupant loads, model-form allowance
+            block["occupant"] = occupant_predictions(kin, rng.spawn(1)[0])
             widened = {k: allowance(f"at_sensor.{k}", config, s["q05"], s["q95"])
                        for k, s in met.items()}  # fmt: skip
             widened = {k: w for k, w in widened.items() if w is not None}
             if widened:
                 block["model_form"] = widened
         out[ch.obs.name] = block
+    return out
+
+
+def occupant_predictions(
+    kin: SensorKinematics, rng: np.random.Generator, priors: RestraintPriors | None = None
+) -> dict:
+    """Chest loads of an occupant on the predicted compartment pulse, with their spreads.
+
+    One restraint draw from ``priors`` (default :class:`RestraintPriors`) per posterior
+    draw of the pulse (:func:`bayescrash.propagation.sensor.sensor_occupant_loads`);
+    ``restraint`` says which priors (docs/occupant.md).
+    """
+    priors = priors or RestraintPriors()
+    restraint = priors.sample(rng, kin.accel.shape[0])
+    loads = sensor_occupant_loads(kin, restraint, priors.mass_kg)
+    out: dict = {k: describe(v) for k, v in loads.items()}
+    out["restraint"] = priors.describe()
     return out
 
 

@@ -208,7 +208,7 @@ def _calibrate(spec: TaskSpec, out: Path) -> tuple[dict, list[str]]:
 
 def _diagnose(spec: TaskSpec, out: Path) -> tuple[dict, list[str]]:
     from bayescrash.diagnosis.run import diagnose_recording
-    from bayescrash.propagation.sensor import SENSOR_METRICS
+    from bayescrash.propagation.sensor import OCCUPANT_LOADS, SENSOR_METRICS
 
     o = _options(spec)
     with warnings.catch_warnings():
@@ -235,6 +235,9 @@ def _diagnose(spec: TaskSpec, out: Path) -> tuple[dict, list[str]]:
     for name, block in s["predicted"].get("at_sensor", {}).items():
         _flatten_stats(row, f"sensor_{name}_", {k: block[k] for k in SENSOR_METRICS})
         _flatten_stats(row, f"model_form_sensor_{name}_", block.get("model_form", {}))
+        occupant = block.get("occupant", {})
+        _flatten_stats(row, f"occupant_{name}_", {k: occupant[k] for k in OCCUPANT_LOADS
+                                                   if k in occupant})  # fmt: skip
     _ratings(row, s)
     if spec.reporter is not None:
         outputs += list(spec.reporter("diagnose", result, s, out))

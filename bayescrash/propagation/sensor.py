@@ -19,16 +19,18 @@ from scipy.interpolate import CubicSpline
 from bayescrash.errors import InvalidParameterError
 from bayescrash.inference.likelihood import ChannelData, CrashLikelihood
 from bayescrash.inference.noise.discrepancy import GPDiscrepancy
-from bayescrash.propagation.occupant import olc_from_kinematics
+from bayescrash.propagation.occupant import OCCUPANT_MASS_KG, chest_metrics, olc_from_kinematics
 from bayescrash.signal import cfc_filter
 from bayescrash.signal.grid import TimeGrid
 
 __all__ = [
+    "OCCUPANT_LOADS",
     "SENSOR_METRICS",
     "SensorKinematics",
     "conditioning_likelihood",
     "sensor_kinematics",
     "sensor_metrics",
+    "sensor_occupant_loads",
 ]
 
 #: Metrics of :func:`sensor_metrics`.
@@ -40,6 +42,8 @@ SENSOR_METRICS: tuple[str, ...] = (
     "time_zero_velocity_s",
     "crush_at_rebound_end_m",
 )
+#: Loads of :func:`sensor_occupant_loads`.
+OCCUPANT_LOADS: tuple[str, ...] = ("chest_decel_peak_mps2", "chest_clip3ms_mps2")
 #: Range (s) of the uniform prior on the delay of the data-acquisition chain between the
 #: structure and the recorded samples (analogue anti-alias filter, mount): from none (a
 #: phase-corrected chain) to the 0.30 ms group delay of a 4-pole Butterworth
@@ -329,3 +333,40 @@ def sensor_metrics(
         "time_zero_velocity_s": t_zero,
         "crush_at_rebound_end_m": x[np.arange(n_draws), rebound_end],
     }
+
+
+def sensor_occupant_loads(
+    kin: SensorKinematics, restraint: np.ndarray, mass_kg: float = OCCUPANT_MASS_KG
+) -> dict[str, np.ndarray]:
+    """Chest loads of a restrained occupant riding the predicted compartment pulse.
+
+    Each draw's filtered acceleration from its first contact drives the restraint
+    model of :mod:`bayescrash.propagation.occupant` (docs/occupant.md) with one
+    restraint row per draw: the tested car's pulse where it was measured, through a
+    restraint that was not (its parameters come from their priors).
+
+    Parameters
+    ----------
+    kin : SensorKinematics
+        Predicted kinematics of a compartment channel, n_draws rows.
+    restraint : ndarray, shape (n_draws, 3)
+        Restraint parameters, columns
+        :data:`~bayescrash.propagation.occupant.RESTRAINT_COLUMNS`.
+    mass_kg : float
+        Occupant (upper-body) mass (kg).
+
+    Returns
+    -------
+    dict of str to ndarray
+        :data:`OCCUPANT_LOADS`, each shape (n_draws,), positive m/s^2.
+    """
+    restraint = np.atleast_2d(np.asarray(restraint, dtype=float))
+    n_draws, n = kin.accel.shape
+    if restraint.shape != (n_draws, 3):
+        raise InvalidParameterError(
+            f"restraint must have shape ({n_draws}, 3), one row per draw; got {restraint.shape}"
+        )
+    span = n - int(kin.contact_index.max())
+    idx = kin.contact_index[:, None] + np.arange(span)[None, :]
+    pulse = kin.accel[np.arange(n_draws)[:, None], idx]
+    return chest_metrics(pulse, kin.dt, restraint, mass_kg)

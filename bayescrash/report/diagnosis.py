@@ -12,7 +12,7 @@ import numpy as np
 
 from bayescrash.diagnosis import checks
 from bayescrash.inference.convergence import RULE
-from bayescrash.propagation.sensor import SENSOR_METRICS
+from bayescrash.propagation.sensor import OCCUPANT_LOADS, SENSOR_METRICS
 from bayescrash.report.calibration import RATING_KEYS
 from bayescrash.report.html import Document, write_document
 from bayescrash.signal.kinematics import integrate_displacement, integrate_velocity
@@ -384,5 +384,20 @@ def write_report(diagnosis, summary: dict, out_dir: Path) -> dict[str, Path]:
                 "back after the rebound)"
             )
         doc.table(header, rows, caption + " (docs/calibration.md#model-form-allowance)")
+        occupant = block.get("occupant")
+        if occupant:
+            prior = ", ".join(f"{k} {v}" for k, v in occupant["restraint"].items())
+            doc.table(
+                ["occupant (predicted, not recorded)", "mean", "q05", "q50", "q95"],
+                [
+                    [k, *(occupant[k][q] for q in ("mean", "q05", "q50", "q95"))]
+                    for k in OCCUPANT_LOADS
+                ],
+                f"Occupant on the predicted compartment pulse of channel {name}: a point "
+                "mass on a linear belt-and-airbag restraint with slack, one restraint draw "
+                f"from generic priors per pulse draw ({prior}); the spread is mostly the "
+                "restraint's, not the car's. A stand-in for a dummy's chest accelerometer "
+                "(docs/occupant.md)",
+            )
     paths.update(write_document(doc, out_dir))
     return paths

@@ -131,6 +131,20 @@ def test_predictions_at_the_sensor_cover_the_generating_model(separation_diagnos
         assert s["q05"] <= value <= s["q95"], (key, value, s)
         # and informative: 3 % noise pins these within a few per cent
         assert s["q95"] - s["q05"] < 0.1 * value, (key, s)
+    # the occupant on that pulse, through the default restraint priors: the spread is
+    # the restraint's, so its quantiles are those of the generating pulse's loads
+    from bayescrash.propagation.occupant import RestraintPriors, chest_metrics
+
+    restraint = RestraintPriors().sample(np.random.default_rng(7), 4000)
+    pulse = np.repeat(cfc_filter(resp["a2"], 1e-4, "CFC60"), restraint.shape[0], axis=0)
+    ref = chest_metrics(pulse, 1e-4, restraint)["chest_decel_peak_mps2"]
+    occ = block["occupant"]
+    assert set(occ["restraint"]) == {"stiffness_npm", "slack_m", "damping_ratio", "mass_kg"}
+    chest = occ["chest_decel_peak_mps2"]
+    assert chest["n"] >= 100
+    for q in ("q05", "q50", "q95"):  # 200 draws: q05 and q95 to 1.5% (1 sd), q50 to 0.7%
+        assert chest[q] == pytest.approx(np.quantile(ref, float(q[1:]) / 100), rel=0.04), q
+    assert occ["chest_clip3ms_mps2"]["q50"] < chest["q50"]
 
 
 def test_report_lists_the_fit_notes(separation_diagnosis, tmp_path):
@@ -182,6 +196,7 @@ def test_report_says_how_each_posterior_was_sampled(separation_diagnosis, tmp_pa
     assert 0.02 < crush["correction"] < 0.3 and crush["scale"] == "linear"
     assert 0 < block["model_form"]["peak_decel_mps2"]["correction"] < 0.01
     assert "q95 with allowance" in md
+    assert "Occupant on the predicted compartment pulse" in md
 
 
 def test_cli_bad_input(tmp_path, capsys):

@@ -241,6 +241,11 @@ def test_diagnose_fleet_rows_carry_verdict_mechanisms_and_predictions(tmp_path, 
     sensor = crush[0].replace("model_form_sensor_", "sensor_")
     assert good[f"{crush[0]}_q05"] <= good[f"{sensor}_q05"]
     assert good[f"{crush[0]}_q95"] > good[f"{sensor}_q95"]
+    # and the occupant on that channel's pulse
+    chest = sensor.replace("sensor_", "occupant_").replace(
+        "crush_at_rebound_end_m", "chest_decel_peak_mps2"
+    )
+    assert 0 < good[f"{chest}_q05"] < good[f"{chest}_mean"] < good[f"{chest}_q95"]
     assert (tmp_path / "out" / "tests" / "t00" / "diagnosis.json").is_file()
     assert (tmp_path / "out" / "tests" / "t00" / "report.html").is_file()
     assert "Mechanisms found" in (tmp_path / "out" / "report.html").read_text()

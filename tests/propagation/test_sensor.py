@@ -320,3 +320,30 @@ def test_a_sensor_lag_the_recording_does_not_have_leaves_its_kinematics_as_recor
         assert lagged[key] == pytest.approx(plain[key], abs=tol), key
     assert lagged["dynamic_crush_m"] == pytest.approx(truth["dynamic_crush_m"], abs=0.005)
     assert lagged["rebound_velocity_mps"] == pytest.approx(truth["rebound_velocity_mps"], abs=0.1)
+
+
+def test_occupant_loads_of_a_constant_deceleration_from_each_draws_contact():
+    """Hand-worked: an undamped restraint with slack s on a constant deceleration A.
+
+    Free flight to the slack gives a relative speed sqrt(2 A s); the spring then swings
+    about its equilibrium (A m / k past the slack), so the largest chest deceleration is
+    k/m times the largest stretch: A + sqrt(A^2 + 2 A s k / m). A draw whose contact
+    comes later reads its own pulse from its own contact.
+    """
+    from bayescrash.propagation.sensor import sensor_occupant_loads
+
+    a, v0, k, s, m = 300.0, 35.0, 1.0e5, 0.05, 75.0
+    one = constant_deceleration(a, v0)
+    late = constant_deceleration(a, v0, t0=-0.03)  # the same pulse, 100 samples later
+    kin = SensorKinematics(
+        one.times, np.vstack([one.accel, late.accel]), np.vstack([one.velocity, late.velocity]),
+        np.vstack([one.displacement, late.displacement]),
+        np.r_[one.contact_index, late.contact_index], v0, False, np.zeros(2),
+    )  # fmt: skip
+    loads = sensor_occupant_loads(kin, np.array([[k, s, 0.0]] * 2), m)
+    expected = a + np.sqrt(a**2 + 2 * a * s * k / m)
+    np.testing.assert_allclose(loads["chest_decel_peak_mps2"], expected, rtol=2e-3)
+    assert loads["chest_clip3ms_mps2"][0] == pytest.approx(loads["chest_clip3ms_mps2"][1])
+    assert np.all(loads["chest_clip3ms_mps2"] < loads["chest_decel_peak_mps2"])
+    with pytest.raises(InvalidParameterError, match="one row per draw"):
+        sensor_occupant_loads(kin, np.array([[k, s, 0.0]]), m)
