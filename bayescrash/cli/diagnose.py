@@ -115,10 +115,27 @@ def execute(args: argparse.Namespace, parser=None) -> int:
             f"({s['stopped_by']}); its intervals are indicative (the verdict rests on the "
             "modes' evidence, not on these draws)."
         )
+    if not args.channel:
+        _hint_both_masses(path)
     print(f"diagnosis written to {out / 'diagnosis.json'}")
     if not args.no_report:
         print(f"report: {out / 'report.html'}")
     return 0
+
+
+def _hint_both_masses(path: Path) -> None:
+    """Say so when the recording has an engine accelerometer the default left out."""
+    from bayescrash.inference.observations import both_masses_suggestion
+    from bayescrash.recordings import load_recording
+
+    choice = both_masses_suggestion(load_recording(path))
+    if choice:
+        flags = " ".join(f"--channel {c}" for c in choice)
+        print(
+            f"hint: this recording also has an engine accelerometer; {flags} fits both "
+            "masses, which on simulated cars names plastic unloading where the compartment "
+            "alone does not and predicts the barrier force closer (docs/diagnosis.md)"
+        )
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -151,6 +151,29 @@ def default_mass(channel: Channel, recording: Recording) -> str:
     return recording.metadata.sensor_mass_for(channel.id)
 
 
+def both_masses_suggestion(recording: Recording) -> list[str] | None:
+    """Channel choices that fit both masses, when the default fits only the compartment.
+
+    The default channel (:meth:`Recording.default_channel_id`) is a compartment
+    accelerometer; when the recording also has an X accelerometer whose default mass
+    is ``m1`` (EV5 SENLOC ENGN, or a CSV sidecar's ``sensor_mass``), returns
+    ``["<engine>:m1", "<default>:m2"]`` (the most complete such channel), else None.
+    docs/diagnosis.md#predicted-quantities says why both are worth fitting.
+    """
+    default = recording.default_channel_id()
+    if default_mass(recording.channels[default], recording) != "m2":
+        return None
+    engines = [
+        c for c in recording.channels.values()
+        if c.quantity == "acceleration" and c.axis.upper()[:1] in ("X", "")
+        and default_mass(c, recording) == "m1"
+    ]  # fmt: skip
+    if not engines:
+        return None
+    engine = max(engines, key=lambda c: (c.primary, c.duration_s))
+    return [f"{engine.id}:m1", f"{default}:m2"]
+
+
 def observation_from_channel(
     channel: Channel,
     mass: str,

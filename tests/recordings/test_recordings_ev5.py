@@ -98,6 +98,25 @@ def test_default_channel(rec: Recording) -> None:
     assert rec.default_channel_id() == "093"
 
 
+def test_both_masses_are_suggested_where_an_engine_accelerometer_exists(
+    rec: Recording, capsys
+) -> None:
+    from bayescrash.cli.diagnose import _hint_both_masses
+    from bayescrash.inference.observations import both_masses_suggestion
+    from bayescrash.resources import default_recording_path
+
+    # SENLOC ENGN (095, engine top) -> m1, beside the default crossmember (093)
+    assert both_masses_suggestion(rec) == ["095:m1", "093:m2"]
+    # a CSV sidecar's sensor_mass table says the same; one channel: nothing to suggest
+    truthsim = Path(__file__).parents[2] / "data" / "truth" / "calibration" / "cal_000.csv"
+    assert both_masses_suggestion(load_recording(truthsim)) == ["engine:m1", "body:m2"]
+    assert both_masses_suggestion(load_recording(default_recording_path())) is None
+    _hint_both_masses(truthsim)
+    assert "--channel engine:m1 --channel body:m2" in capsys.readouterr().out
+    _hint_both_masses(default_recording_path())
+    assert capsys.readouterr().out == ""
+
+
 def test_requesting_listed_channel_without_file(v10146_path: Path) -> None:
     with pytest.raises(MissingChannelFileError, match=r"001.*DRIVER HEAD X"):
         read_ev5(v10146_path, channels=[1])
