@@ -26,6 +26,17 @@ def main() -> None:
     p.add_argument("--design", default="weak_damping")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", type=Path, default=None, help="also write the result as JSON")
+    p.add_argument(
+        "--noise",
+        choices=("gp", "ar1", "iid"),
+        default=None,
+        help="noise model (default: the calibration's)",
+    )
+    p.add_argument(
+        "--no-velocity",
+        action="store_true",
+        help="leave the velocity samples out of the likelihood",
+    )
     args = p.parse_args()
     t0 = time.perf_counter()
 
@@ -40,7 +51,16 @@ def main() -> None:
             flush=True,
         )
 
-    res = coverage_study(args.n, args.design, args.seed, callback=progress)
+    config = None
+    if args.noise or args.no_velocity:
+        from bayescrash.inference.likelihood import LikelihoodConfig
+
+        config = LikelihoodConfig(
+            **({"noise": args.noise} if args.noise else {}),
+            **({"velocity": False} if args.no_velocity else {}),
+        )
+    res = coverage_study(args.n, args.design, args.seed, callback=progress,
+                         likelihood_config=config)  # fmt: skip
     print(
         f"\ncoverage of {res['level']:.0%} credible intervals, {res['n']} synthetic "
         f"recordings (design {args.design}, {res['n_converged']} converged), "

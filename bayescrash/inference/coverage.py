@@ -12,6 +12,7 @@ import numpy as np
 from bayescrash.errors import ConvergenceWarning
 from bayescrash.inference.calibrate import calibrate
 from bayescrash.inference.designs import Design, get_design
+from bayescrash.inference.likelihood import LikelihoodConfig
 from bayescrash.inference.sampler import SamplerSettings
 from bayescrash.inference.synthetic import synthetic_recording
 from bayescrash.model.crash_model import CrashModel
@@ -28,13 +29,15 @@ def coverage_study(
     sampler: SamplerSettings | None = None,
     vehicle: Vehicle | None = None,
     callback=None,
+    likelihood_config: LikelihoodConfig | None = None,
 ) -> dict:
     """Frequentist coverage of the credible intervals on synthetic recordings.
 
     Each recording draws its true k1, k2, c1, c2 from ``design``'s prior, simulates
     both masses through the exact model (10 kHz, -50 to 300 ms), adds AR(1) noise
     (sd ``noise_fraction`` of the pulse RMS, correlation time ``corr_time_s``) and is
-    calibrated under the same design with both channels.
+    calibrated under the same design with both channels, with ``likelihood_config``
+    (default: the calibration's default likelihood).
 
     Returns
     -------
@@ -53,7 +56,10 @@ def coverage_study(
         rec = synthetic_recording(model, truth, rng, ("m1", "m2"), noise_fraction, corr_time_s)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConvergenceWarning)
-            res = calibrate(rec, ["m1", "m2"], design, sampler=sampler, rng=rng)
+            res = calibrate(
+                rec, ["m1", "m2"], design, likelihood_config=likelihood_config,
+                sampler=sampler, rng=rng,
+            )  # fmt: skip
         row = {"index": i, "converged": res.converged, "wall_s": res.summary["wall_s"]}
         for j, n in enumerate(names):
             lo, hi = np.quantile(np.asarray(res.idata.posterior[n]).ravel(), qs)
