@@ -313,9 +313,8 @@ def sensor_metrics(
       spring back after it leaves the barrier (Huang, *Vehicle Crash Mechanics*, 2002:
       static crush = dynamic crush minus rebound).
     """
-    n_draws, n = kin.accel.shape
-    span = n - int(kin.contact_index.max())
-    idx = kin.contact_index[:, None] + np.arange(span)[None, :]
+    n_draws = kin.accel.shape[0]
+    idx = _from_contact(kin)
     rows = np.arange(n_draws)[:, None]
     v = kin.velocity[rows, idx]
     x = kin.displacement[rows, idx] - kin.displacement[rows, idx[:, :1]]
@@ -361,12 +360,19 @@ def sensor_occupant_loads(
         :data:`OCCUPANT_LOADS`, each shape (n_draws,), positive m/s^2.
     """
     restraint = np.atleast_2d(np.asarray(restraint, dtype=float))
-    n_draws, n = kin.accel.shape
+    n_draws = kin.accel.shape[0]
     if restraint.shape != (n_draws, 3):
         raise InvalidParameterError(
             f"restraint must have shape ({n_draws}, 3), one row per draw; got {restraint.shape}"
         )
-    span = n - int(kin.contact_index.max())
-    idx = kin.contact_index[:, None] + np.arange(span)[None, :]
-    pulse = kin.accel[np.arange(n_draws)[:, None], idx]
+    pulse = kin.accel[np.arange(n_draws)[:, None], _from_contact(kin)]
     return chest_metrics(pulse, kin.dt, restraint, mass_kg)
+
+
+def _from_contact(kin: SensorKinematics) -> np.ndarray:
+    """Sample indices from each draw's first contact, as long as the latest allows.
+
+    Shape (n_draws, n - max(contact_index)): row i reads ``contact_index[i]`` onwards.
+    """
+    span = kin.accel.shape[1] - int(kin.contact_index.max())
+    return kin.contact_index[:, None] + np.arange(span)[None, :]
