@@ -125,10 +125,14 @@ def execute(args: argparse.Namespace, parser=None) -> int:
 
 def _hint_both_masses(path: Path) -> None:
     """Say so when the recording has an engine accelerometer the default left out."""
+    import warnings
+
     from bayescrash.inference.observations import both_masses_suggestion
     from bayescrash.recordings import load_recording
 
-    choice = both_masses_suggestion(load_recording(path))
+    with warnings.catch_warnings():  # the diagnosis has shown the recording's warnings
+        warnings.simplefilter("ignore")
+        choice = both_masses_suggestion(load_recording(path))
     if choice:
         flags = " ".join(f"--channel {c}" for c in choice)
         print(
