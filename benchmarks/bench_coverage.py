@@ -6,6 +6,7 @@ the fraction of 90 % intervals containing the truth, per parameter, with the mea
 interval width. Target: 80-97 % for every parameter.
 
     python benchmarks/bench_coverage.py [--n 50] [--design weak_damping] [--seed 0]
+        [--noise ar1|gp|iid] [--no-velocity]   (a variant is printed, not recorded)
 """
 
 from __future__ import annotations
@@ -17,7 +18,9 @@ from pathlib import Path
 
 from results_io import write_result
 
+from bayescrash.cli.options import add_evidence_options, likelihood_config
 from bayescrash.inference.coverage import coverage_study
+from bayescrash.inference.likelihood import LikelihoodConfig
 
 
 def main() -> None:
@@ -26,17 +29,7 @@ def main() -> None:
     p.add_argument("--design", default="weak_damping")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", type=Path, default=None, help="also write the result as JSON")
-    p.add_argument(
-        "--noise",
-        choices=("gp", "ar1", "iid"),
-        default=None,
-        help="noise model (default: the calibration's)",
-    )
-    p.add_argument(
-        "--no-velocity",
-        action="store_true",
-        help="leave the velocity samples out of the likelihood",
-    )
+    add_evidence_options(p)
     args = p.parse_args()
     t0 = time.perf_counter()
 
@@ -51,14 +44,7 @@ def main() -> None:
             flush=True,
         )
 
-    config = None
-    if args.noise or args.no_velocity:
-        from bayescrash.inference.likelihood import LikelihoodConfig
-
-        config = LikelihoodConfig(
-            **({"noise": args.noise} if args.noise else {}),
-            **({"velocity": False} if args.no_velocity else {}),
-        )
+    config = likelihood_config(args, cfc=60)
     res = coverage_study(args.n, args.design, args.seed, callback=progress,
                          likelihood_config=config)  # fmt: skip
     print(
@@ -75,6 +61,9 @@ def main() -> None:
     ok = all(0.80 <= r["coverage"] <= 0.97 for r in res["table"].values())
     print("target 80-97 %:", "met" if ok else "NOT met")
     cover = ", ".join(f"{n} {r['coverage']:.0%}" for n, r in res["table"].items())
+    if config != LikelihoodConfig():
+        print("not written to results/coverage.json: that row is the default likelihood's")
+        return
     write_result(
         "coverage",
         f"`bench_coverage.py`: {res['n']} synthetic recordings, "
