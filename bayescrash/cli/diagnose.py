@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from bayescrash.cli import runner
 from bayescrash.cli.options import (
@@ -20,6 +21,9 @@ from bayescrash.cli.options import (
     likelihood_config,
 )
 from bayescrash.errors import BayescrashInputError
+
+if TYPE_CHECKING:
+    from bayescrash.recordings import Recording
 
 EPILOG = """\
 examples:
@@ -115,24 +119,19 @@ def execute(args: argparse.Namespace, parser=None) -> int:
             f"({s['stopped_by']}); its intervals are indicative (the verdict rests on the "
             "modes' evidence, not on these draws)."
         )
-    if not args.channel:
-        _hint_both_masses(path)
+    if not args.channel:  # the default loads every channel: the diagnosis's recording
+        _hint_both_masses(result.recording)
     print(f"diagnosis written to {out / 'diagnosis.json'}")
     if not args.no_report:
         print(f"report: {out / 'report.html'}")
     return 0
 
 
-def _hint_both_masses(path: Path) -> None:
+def _hint_both_masses(recording: Recording) -> None:
     """Say so when the recording has an engine accelerometer the default left out."""
-    import warnings
-
     from bayescrash.inference.observations import both_masses_suggestion
-    from bayescrash.recordings import load_recording
 
-    with warnings.catch_warnings():  # the diagnosis has shown the recording's warnings
-        warnings.simplefilter("ignore")
-        choice = both_masses_suggestion(load_recording(path))
+    choice = both_masses_suggestion(recording)
     if choice:
         flags = " ".join(f"--channel {c}" for c in choice)
         print(

@@ -111,9 +111,9 @@ def test_both_masses_are_suggested_where_an_engine_accelerometer_exists(
     truthsim = Path(__file__).parents[2] / "data" / "truth" / "calibration" / "cal_000.csv"
     assert both_masses_suggestion(load_recording(truthsim)) == ["engine:m1", "body:m2"]
     assert both_masses_suggestion(load_recording(default_recording_path())) is None
-    _hint_both_masses(truthsim)
+    _hint_both_masses(load_recording(truthsim))
     assert "--channel engine:m1 --channel body:m2" in capsys.readouterr().out
-    _hint_both_masses(default_recording_path())
+    _hint_both_masses(load_recording(default_recording_path()))
     assert capsys.readouterr().out == ""
 
 
