@@ -2,7 +2,8 @@
 
 Four calibrations with the default likelihood (``gp``: measured sensor noise plus a
 Gaussian-process discrepancy, velocity evidence) and the mechanism the diagnosis
-chose (plastic unloading):
+chose (plastic unloading; ``--extensions`` another set, e.g. Kamal's topology
+``rail_load_path,plastic_unloading``):
 
 A. channels 95:m1 + 93:m2 with the static crush (DPD) as evidence;
 B. the same without it: the predicted permanent crush against the DPD mean 456 mm;
@@ -11,11 +12,14 @@ D. channel 95:m1 alone: the withheld crossmember channel 093's band.
 
 Also the 90% intervals of k1 and k2 over the prior's, the rebound velocity against
 the recording's (channel 093 integrated after CFC60), and the barrier force (peak,
-time, impulse; CFC60 as load cells are filtered) with 90% intervals.
+time, impulse; CFC60 as load cells are filtered) with 90% intervals, and the ISO/TS
+18571 rating of each fitted channel.
 
     OMP_NUM_THREADS=1 PYTHONPATH=. python benchmarks/v10146_evidence.py [--only A,B]
+        [--extensions rail_load_path,plastic_unloading]
 
-Writes ``benchmarks/results/evidence/v10146.json``.
+Writes ``benchmarks/results/evidence/v10146.json`` (the default extensions) or
+``v10146_<extensions>.json``.
 """
 
 from __future__ import annotations
@@ -31,8 +35,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 RECORDING = ROOT.parent / "shared" / "nhtsa" / "v10146"
 OUT = ROOT / "benchmarks" / "results" / "evidence" / "v10146.json"
-EXTENSIONS = ("plastic_unloading",)
+DEFAULT_EXTENSIONS = ("plastic_unloading",)
 DPD_MEAN_M = 0.4557
+RATING_KEYS = ("overall", "grade", "corridor", "phase", "magnitude", "slope")
 
 
 def _q(x) -> dict:
@@ -56,7 +61,7 @@ def recorded_rebound(rec) -> float:
     return float(v[zero:].min())
 
 
-def run_case(channels, static_crush: bool, seed: int):
+def run_case(channels, static_crush: bool, seed: int, extensions=DEFAULT_EXTENSIONS):
     from bayescrash import calibrate
     from bayescrash.inference.likelihood import LikelihoodConfig
 
@@ -64,7 +69,7 @@ def run_case(channels, static_crush: bool, seed: int):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return calibrate(
-            RECORDING, channels, extensions=EXTENSIONS, seed=seed, likelihood_config=config
+            RECORDING, channels, extensions=extensions, seed=seed, likelihood_config=config
         )
 
 
@@ -126,10 +131,17 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--only", default="A,B,C,D")
     p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--out", default=str(OUT), help="JSON file (merged with what it holds)")
+    p.add_argument("--extensions", default=",".join(DEFAULT_EXTENSIONS))
+    p.add_argument("--out", default=None, help="JSON file (merged with what it holds)")
     args = p.parse_args()
+    extensions = tuple(args.extensions.split(","))
     rec = load_recording(RECORDING)
-    out = Path(args.out)
+    if args.out:
+        out = Path(args.out)
+    elif extensions == DEFAULT_EXTENSIONS:
+        out = OUT
+    else:
+        out = OUT.with_name(f"v10146_{'+'.join(extensions)}.json")
     results = json.loads(out.read_text()) if out.exists() else {}
     results["recorded"] = {"rebound_m2_mps": recorded_rebound(rec), "dpd_mean_m": DPD_MEAN_M}
     cases = {
@@ -141,17 +153,23 @@ def main() -> None:
     for key in args.only.split(","):
         channels, crush, withheld = cases[key]
         start = time.perf_counter()
-        res = run_case(channels, crush, args.seed)
+        res = run_case(channels, crush, args.seed, extensions)
         rng = np.random.default_rng(args.seed)
         entry = {
             "channels": channels,
             "static_crush": crush,
-            "extensions": list(EXTENSIONS),
+            "extensions": list(extensions),
             "wall_s": time.perf_counter() - start,
             "converged": res.summary["converged"],
             "n_steps": res.summary["n_steps"],
             "widths": widths(res, rng),
             "physics": physics(res, rng),
+            "rating": {
+                name: {
+                    k: r[k] for k in ("overall", "grade", "corridor", "phase", "magnitude", "slope")
+                }
+                for name, r in res.summary["rating"].items()
+            },
             "noise": {c["id"]: c["noise"] for c in res.summary["channels"]},
             "sensor_sd_precontact": {
                 c["id"]: c["sensor_sd_precontact_mps2"] for c in res.summary["channels"]

@@ -14,12 +14,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from bayescrash.errors import BayescrashInputError
-from bayescrash.model.physics import BUILTIN_EXTENSIONS
+from bayescrash.model.physics import candidate_names
 
 if TYPE_CHECKING:
     from bayescrash.inference.sampler import SamplerSettings
 
-LABELS: tuple[str, ...] = ("none", *BUILTIN_EXTENSIONS)
+#: Verdicts a concealed case can have: none or a built-in diagnosis candidate.
+LABELS: tuple[str, ...] = ("none", *candidate_names())
 
 
 #: Channel selections of the study: the recording's primary accelerometer, or every

@@ -28,7 +28,7 @@ from bayescrash.inference.observations import observations_from_recording, parse
 from bayescrash.inference.rating import ChannelCurves, channel_curves, ratings_json
 from bayescrash.inference.sampler import SamplerSettings, single_threaded_blas
 from bayescrash.inference.summary import SCHEMA_STATS, describe
-from bayescrash.model.physics import get_extension, registered_names
+from bayescrash.model.physics import candidate_names, get_extension
 from bayescrash.model.vehicle import Vehicle
 from bayescrash.propagation.model_form import SCALES, allowance, channel_configuration
 from bayescrash.propagation.occupant import RestraintPriors
@@ -354,9 +354,9 @@ def diagnose_recording(
         Seed of the ``np.random.Generator`` used for every random step.
     rule : DecisionRule, optional
     candidates : sequence of str, optional
-        Extensions to try (default: every registered extension,
-        :func:`bayescrash.model.physics.registered_names`, so one registered from
-        outside the package is tried too).
+        Extensions to try (default: every registered extension that declares itself a
+        candidate, :func:`bayescrash.model.physics.candidate_names`, so one registered
+        from outside the package is tried too).
     window : (float, float), optional
         Fit window (s); default :func:`diagnosis_window`: from 20 ms before
         contact (so a time offset shows) to 10 ms before the end of the record (so
@@ -384,7 +384,7 @@ def _diagnose(
 ) -> Diagnosis:
     start = time.perf_counter()
     rule = rule or DecisionRule()
-    candidates = registered_names() if candidates is None else tuple(candidates)
+    candidates = candidate_names() if candidates is None else tuple(candidates)
     rng = np.random.default_rng(seed)
     rec, make_fit, crush = recording_fitter(recording, channels, window, config, rng)
     ranking = rank_mechanisms(

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bayescrash.model.physics import BUILTIN_EXTENSIONS
+from bayescrash.model.physics import candidate_names
 from bayescrash.recordings import load_recording
 
 FOLDER = Path(__file__).resolve().parents[2] / "data" / "concealed"
@@ -39,10 +39,10 @@ def _load_script():
 
 def test_coverage(truths):
     counts = Counter(t["mechanism"] for t in truths.values())
-    for mech in BUILTIN_EXTENSIONS:
+    for mech in candidate_names():
         assert counts[mech] >= 3, mech
     assert counts["none"] >= 3
-    assert set(counts) <= {*BUILTIN_EXTENSIONS, "none"}
+    assert set(counts) <= {*candidate_names(), "none"}
 
 
 def test_effects_are_concealed(truths):
@@ -65,7 +65,7 @@ def test_index_matches_truth_files(truths):
 
 
 def test_sidecars_do_not_leak_truth(truths):
-    mechanisms = {*BUILTIN_EXTENSIONS}
+    mechanisms = {*candidate_names()}
     for name in truths:
         side = json.loads((FOLDER / f"{name}.json").read_text())
         assert not TRUTH_KEYS & set(side), name

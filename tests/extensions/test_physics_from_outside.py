@@ -14,6 +14,7 @@ from bayescrash.model.physics import (
     BUILTIN_EXTENSIONS,
     Extension,
     ParameterSpec,
+    candidate_names,
     register,
     registered_names,
     unregister,
@@ -75,7 +76,8 @@ def test_diagnose_offers_the_new_mechanism_by_default(preload, monkeypatch):
     monkeypatch.setattr(run, "rank_mechanisms", capture)
     with pytest.raises(_Stop):
         diagnose(_preload_recording(preload), seed=1)
-    assert seen["candidates"] == registered_names() and preload in seen["candidates"]
+    assert seen["candidates"] == candidate_names() and preload in seen["candidates"]
+    assert "rail_load_path" in registered_names() and "rail_load_path" not in seen["candidates"]
 
 
 def test_diagnose_names_the_new_mechanism(preload):

@@ -67,6 +67,13 @@ class Extension:
     n_history: ClassVar[int] = 0
     front_hook: ClassVar[Callable | None] = None
     link_hook: ClassVar[Callable | None] = None
+    #: Force hook of element 3, the rails from the barrier to m2 (absent in the
+    #: paper's chain); its base spring and damper forces are zero.
+    rail_hook: ClassVar[Callable | None] = None
+    #: True when the extension's :meth:`permanent_crush` is the car's whole permanent
+    #: crush (its element carries the crush the DPD measures); the other extensions'
+    #: contributions are then left out.
+    owns_permanent_crush: ClassVar[bool] = False
     #: Name of a parameter that moves first contact on the recording's clock (s);
     #: the simulators then start the impact at that time, exactly.
     contact_time_parameter: ClassVar[str | None] = None
@@ -74,6 +81,9 @@ class Extension:
     #: its sensor) rather than the car: predictions of the car
     #: (:meth:`CrashModel.car_parameters`) set its parameters to their neutral values.
     describes_recording: ClassVar[bool] = False
+    #: False for an extension the diagnosis does not try by default (one that changes
+    #: what the model's masses stand for rather than adding a mechanism to them).
+    diagnosis_candidate: ClassVar[bool] = True
 
     @classmethod
     def history_init(cls) -> np.ndarray:
@@ -130,7 +140,7 @@ class Extension:
     @classmethod
     def has_force_law(cls) -> bool:
         """True when the extension changes the equations of motion."""
-        return cls.front_hook is not None or cls.link_hook is not None
+        return any(h is not None for h in (cls.front_hook, cls.link_hook, cls.rail_hook))
 
     @classmethod
     def has_transform(cls) -> bool:
@@ -175,6 +185,11 @@ def get_extension(name: str) -> type[Extension]:
         raise InvalidParameterError(
             f"unknown physics extension {name!r}; known: {sorted(_REGISTRY)}"
         ) from None
+
+
+def candidate_names() -> tuple[str, ...]:
+    """Registered extensions the diagnosis tries by default (``diagnosis_candidate``)."""
+    return tuple(n for n in registered_names() if _REGISTRY[n].diagnosis_candidate)
 
 
 def registered_names() -> tuple[str, ...]:

@@ -1,10 +1,11 @@
 """Source template of the extended model's batched RK4 kernel (element laws left open).
 
 :mod:`bayescrash.model.solvers.kernel_cache` writes this file's text, followed by the
-definitions of ``front_law`` and ``link_law`` composed from a model's force hooks, into
+definitions of ``front_law``, ``link_law`` and ``rail_law`` composed from a model's force
+hooks, into
 one generated module per combination of extensions, so that numba can cache the compiled
-kernel on disk. As a module of its own it is the kernel with both laws the identity
-(the paper's linear elements). See docs/solvers.md#nonlinear-integrator.
+kernel on disk. As a module of its own it is the kernel with every law the identity
+(the paper's linear elements, and no rail element). See docs/solvers.md#nonlinear-integrator.
 """
 
 import math
@@ -20,17 +21,24 @@ def _identity_law(fs, fd, x, v, h, p, commit):  # pragma: no cover - jit
 
 front_law = _identity_law
 link_law = _identity_law
+rail_law = _identity_law
 
 
 @numba.njit(cache=True, inline="always")
 def accelerations(x1, x2, v1, v2, h, p, inv_m1, inv_m2, commit):  # pragma: no cover - jit
-    """Accelerations of m1 and m2 and the front element's force at one state."""
+    """Accelerations of m1 and m2 and the force the barrier feels at one state.
+
+    Element 1 joins the barrier to m1, element 2 m1 to m2, element 3 (the rails,
+    zero unless an extension adds a rail hook) the barrier to m2.
+    """
     fs1, fd1 = front_law(p[0] * x1, p[2] * v1, x1, v1, h, p, commit)
     d, w = x2 - x1, v2 - v1
     fs2, fd2 = link_law(p[1] * d, p[3] * w, d, w, h, p, commit)
+    fs3, fd3 = rail_law(0.0, 0.0, x2, v2, h, p, commit)
     f1 = fs1 + fd1
     f2 = fs2 + fd2
-    return (f2 - f1) * inv_m1, -f2 * inv_m2, f1
+    f3 = fs3 + fd3
+    return (f2 - f1) * inv_m1, -(f2 + f3) * inv_m2, f1 + f3
 
 
 @numba.njit(cache=True, inline="always")

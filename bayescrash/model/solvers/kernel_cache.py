@@ -71,6 +71,14 @@ def _source_of(hook) -> str | None:
         return None
 
 
+#: Each element's hook attribute and the prefix of its dispatcher's global name.
+ELEMENT_HOOKS: tuple[tuple[str, str], ...] = (
+    ("front_hook", "_front"),
+    ("link_hook", "_link"),
+    ("rail_hook", "_rail"),
+)
+
+
 def _law_source(name: str, hooks: list[tuple[str, int, int]]) -> str:
     """Source of one composed element law calling ``hooks`` [(global, h_off, p_off)]."""
     lines = [
@@ -89,7 +97,7 @@ def generated_source(model) -> tuple[str, dict[str, object], bool]:
     Returns
     -------
     source : str
-        The template followed by ``front_law`` and ``link_law``.
+        The template followed by ``front_law``, ``link_law`` and ``rail_law``.
     hooks : dict
         Global name -> hook dispatcher, set in the module before it runs.
     cacheable : bool
@@ -97,11 +105,15 @@ def generated_source(model) -> tuple[str, dict[str, object], bool]:
         detected, so the kernel is compiled in memory only).
     """
     hooks: dict[str, object] = {}
-    laws = {"front_hook": [], "link_hook": []}
+    laws = {"front_hook": [], "link_hook": [], "rail_hook": []}
     sources = []  # the hooks' module sources, read once: their digest goes in the header
     h_off, p_off = 0, 4
     for i, ext in enumerate(model.extensions):
-        for which, prefix in (("front_hook", "_front"), ("link_hook", "_link")):
+        for which, prefix in (
+            ("front_hook", "_front"),
+            ("link_hook", "_link"),
+            ("rail_hook", "_rail"),
+        ):
             hook = getattr(ext, which)
             if hook is None:
                 continue
@@ -122,6 +134,7 @@ def generated_source(model) -> tuple[str, dict[str, object], bool]:
             f"# numba {numba.__version__}; hook module sources sha256 {digest}",
             _law_source("front_law", laws["front_hook"]),
             _law_source("link_law", laws["link_hook"]),
+            _law_source("rail_law", laws["rail_hook"]),
         ]
     )
     return source + "\n", hooks, all(s is not None for s in sources)
@@ -152,7 +165,14 @@ def kernel_for(model):
     and numba's version.
     """
     key = tuple(
-        (e.name, id(e.front_hook), id(e.link_hook), e.n_history, len(e.parameters))
+        (
+            e.name,
+            id(e.front_hook),
+            id(e.link_hook),
+            id(e.rail_hook),
+            e.n_history,
+            len(e.parameters),
+        )
         for e in model.extensions
     )
     if key in _LOADED:
