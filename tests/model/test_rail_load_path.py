@@ -30,10 +30,8 @@ def reference(rail_ratio, gap, unload):
         x1, x2, v1, v2, xmax = y
         ramp = 1.0 if gap <= 0 else min((x1 - gap) / DAMPER_ENGAGE_M, 1.0)
         f_engine = k1 * (x1 - gap) + ramp * c1 * v1 if x1 >= gap else 0.0
-        if x2 >= xmax:
-            f_rail = kr * x2
-        else:
-            f_rail = max(kr * xmax - unload * kr * (xmax - x2), 0.0)
+        f_unload = max(kr * xmax - unload * kr * (xmax - x2), 0.0)
+        f_rail = kr * x2 if x2 >= xmax else f_unload
         f_link = k2 * (x2 - x1) + c2 * (v2 - v1)
         return f_engine, f_link, f_rail
 
@@ -55,15 +53,14 @@ def reference(rail_ratio, gap, unload):
 def test_against_solve_ivp(params):
     model = CrashModel(VEHICLE, ["rail_load_path"])
     res = model.simulate(np.r_[BASE, params][None], GRID, ("a1", "a2", "barrier_force"))
-    acc, force, y = reference(*params)
+    acc, force, _ = reference(*params)
     after = GRID.times >= 0
     for i, name in enumerate(("a1", "a2")):
         peak = np.abs(acc[i]).max()
         assert np.abs(res[name][0, after] - acc[i]).max() < 1e-4 * peak, name
     assert np.abs(res["barrier_force"][0, after] - force).max() < 1e-4 * force.max()
-    # the car keeps the rails' set: their maximum crush less the elastic return
-    expected = y[4].max() * (1 - 1 / params[2])
-    assert res["permanent_crush_m"][0] == pytest.approx(expected, rel=1e-4)
+    # the rails' set is not the car's crush (element 1 keeps none without plastic unloading)
+    assert res["permanent_crush_m"][0] == 0.0
 
 
 def test_engine_moves_freely_until_the_gap_closes():
@@ -87,14 +84,14 @@ def test_neutral_values_reproduce_the_chain():
         assert np.abs(res[name] - chain[name]).max() < 1e-6 * np.abs(chain[name]).max()
 
 
-def test_permanent_crush_is_the_rails_not_the_engine_contact():
+def test_permanent_crush_is_element_1s_set():
     both = CrashModel(VEHICLE, ["rail_load_path", "plastic_unloading"])
     theta = np.r_[BASE, 0.3, 0.25, 5.0, 20.0][None]
-    rails = CrashModel(VEHICLE, ["rail_load_path"]).simulate(theta[:, :7], GRID, ("x2",))
-    res = both.simulate(theta, GRID, ("x2",))
-    # the engine contact's own plastic set is not added to the car's crush
-    assert res["permanent_crush_m"][0] < res["x2"][0].max()
-    assert rails["permanent_crush_m"][0] < rails["x2"][0].max()
+    res = both.simulate(theta, GRID, ("x1", "x2"))
+    # plastic unloading's set on the engine's element: x1_max (1 - 1/r), r = 20
+    expected = res["x1"][0].max() * (1 - 1 / 20.0)
+    assert res["permanent_crush_m"][0] == pytest.approx(expected, rel=2e-3)
+    assert res["permanent_crush_m"][0] < 0.9 * res["x2"][0].max()
 
 
 def test_not_a_diagnosis_candidate():

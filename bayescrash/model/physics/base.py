@@ -70,10 +70,6 @@ class Extension:
     #: Force hook of element 3, the rails from the barrier to m2 (absent in the
     #: paper's chain); its base spring and damper forces are zero.
     rail_hook: ClassVar[Callable | None] = None
-    #: True when the extension's :meth:`permanent_crush` is the car's whole permanent
-    #: crush (its element carries the crush the DPD measures); the other extensions'
-    #: contributions are then left out.
-    owns_permanent_crush: ClassVar[bool] = False
     #: Name of a parameter that moves first contact on the recording's clock (s);
     #: the simulators then start the impact at that time, exactly.
     contact_time_parameter: ClassVar[str | None] = None

@@ -15,7 +15,6 @@ import numpy as np
 from bayescrash.model.physics.base import Extension, ParameterSpec, register
 from bayescrash.model.priors import LogNormal
 
-
 #: Crush beyond the gap over which the engine's damper comes in linearly (m), so the
 #: engine meets the barrier without a force step (as its spring does).
 DAMPER_ENGAGE_M = 0.01
@@ -68,7 +67,6 @@ class RailLoadPath(Extension):
     rank = 100
     n_history = 2
     diagnosis_candidate = False
-    owns_permanent_crush = True
     parameters = (
         ParameterSpec(
             "rail_ratio",
@@ -105,11 +103,6 @@ class RailLoadPath(Extension):
     def history_init(cls) -> np.ndarray:
         """Maximum rail crush and the rail force there, both zero at contact."""
         return np.zeros(2)
-
-    @classmethod
-    def permanent_crush(cls, history: np.ndarray, params: np.ndarray) -> np.ndarray:
-        """``x_max (1 - 1/u)``: where the rails' unloading line reaches zero force."""
-        return history[:, 0] * (1.0 - 1.0 / params[:, 2])
 
     @classmethod
     def stiffening(cls, params, v0):

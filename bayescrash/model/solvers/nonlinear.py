@@ -135,17 +135,13 @@ def permanent_crush(model, theta: np.ndarray, h_final: np.ndarray) -> np.ndarray
     """Sum of the extensions' permanent-crush contributions, shape (n_sets,).
 
     An elastic front (the paper's model) recovers fully: zero. Extensions that
-    keep a permanent set report it from their final history variables; when one
-    declares ``owns_permanent_crush`` (its element is the one the DPD measures),
-    only such extensions count.
+    keep a permanent set report it from their final history variables.
     """
     total = np.zeros(theta.shape[0])
     h_off = 0
     slices = model.extension_slices()
-    owners = any(ext.owns_permanent_crush for ext in model.extensions)
     for ext in model.extensions:
         h = h_final[:, h_off : h_off + ext.n_history]
-        if ext.owns_permanent_crush or not owners:
-            total += ext.permanent_crush(h, theta[:, slices[ext.name]])
+        total += ext.permanent_crush(h, theta[:, slices[ext.name]])
         h_off += ext.n_history
     return total
