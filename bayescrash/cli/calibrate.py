@@ -15,9 +15,11 @@ from bayescrash.cli import runner
 from bayescrash.cli.options import (
     add_channel_option,
     add_evidence_options,
+    add_mass_option,
     add_recording_argument,
     add_resume_option,
     likelihood_config,
+    with_masses,
 )
 from bayescrash.errors import BayescrashInputError, ConvergenceWarning
 
@@ -111,6 +113,7 @@ def build_parser() -> argparse.ArgumentParser:
         "so the result stays a function of seed and step count",
     )
     p.add_argument("--walkers", type=int, default=None, help="emcee walkers (max(32, 4 n_dim))")
+    add_mass_option(p)
     add_evidence_options(p)
     p.add_argument(
         "--quick",
@@ -147,6 +150,7 @@ def execute(args: argparse.Namespace, parser=None) -> int:
     from bayescrash.inference.sampler import SamplerSettings
 
     recording = _resolve_recording(args.recording)
+    source = with_masses(recording, args.m1_kg)
     design = get_design(args.prior)
     for c in args.channel or []:
         parse_channel_spec(c)
@@ -167,7 +171,7 @@ def execute(args: argparse.Namespace, parser=None) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ConvergenceWarning)
         result = calibrate(
-            recording,
+            source,
             args.channel,
             design,
             args.extension,

@@ -53,6 +53,46 @@ def add_resume_option(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_mass_option(parser: argparse.ArgumentParser) -> None:
+    """``--m1-kg``: the front mass, replacing the recording's (or the default split)."""
+    parser.add_argument(
+        "--m1-kg",
+        type=float,
+        default=None,
+        metavar="KG",
+        help="mass m1 in kg (m2 is the test mass less it); default: the recording's m1_kg, "
+        "else a quarter of the test mass. With --extension rail_load_path m1 is the engine "
+        "and gearbox (about an eighth of a sedan)",
+    )
+
+
+def with_masses(recording, m1_kg: float | None):
+    """``recording`` loaded, with ``m1_kg`` (and ``m2_kg`` the rest) in its metadata.
+
+    Returns the path unchanged when ``m1_kg`` is None.
+
+    Raises
+    ------
+    OptionRangeError
+        When ``m1_kg`` is not strictly between 0 and the test mass.
+    """
+    if m1_kg is None:
+        return recording
+    import dataclasses
+
+    from bayescrash.errors import OptionRangeError
+    from bayescrash.recordings import load_recording
+
+    rec = load_recording(recording)
+    total = rec.metadata.test_mass_kg
+    if not 0.0 < m1_kg < total:
+        raise OptionRangeError(
+            f"--m1-kg must lie strictly between 0 and the test mass {total:g} kg, got {m1_kg:g}"
+        )
+    meta = dataclasses.replace(rec.metadata, m1_kg=m1_kg, m2_kg=total - m1_kg)
+    return dataclasses.replace(rec, metadata=meta)
+
+
 #: SAE J211 channel frequency classes accepted by ``--cfc`` (and ``none``).
 CFC_CLASSES = (60, 180, 600, 1000)
 SEED_MAX = 2**32 - 1

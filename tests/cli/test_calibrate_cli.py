@@ -84,6 +84,8 @@ def test_cli_on_synthetic_csv(csv_path, tmp_path, capsys):
         (["{csv}", "--channel", "99"], "no channel"),
         (["{csv}", "--channel", "m1:m7"], "m1, m2"),
         (["{csv}", "--cfc", "abc"], "CFC"),
+        (["{csv}", "--m1-kg", "0"], "strictly between 0 and the test mass"),
+        (["{csv}", "--m1-kg", "1e6"], "strictly between 0 and the test mass"),
         (["{csv}", "--bogus"], ""),
     ],
 )
@@ -150,3 +152,15 @@ def test_cli_on_real_v10146(v10146_path, tmp_path, capsys):
         "vel_093",
         "static_crush",
     }
+
+
+def test_m1_option_sets_the_masses(csv_path):
+    from bayescrash.cli.options import with_masses
+    from bayescrash.model.vehicle import Vehicle
+    from bayescrash.recordings import load_recording
+
+    assert with_masses(csv_path, None) == csv_path
+    total = load_recording(csv_path).metadata.test_mass_kg
+    vehicle = Vehicle.from_metadata(with_masses(csv_path, 0.125 * total).metadata)
+    assert vehicle.m1_kg == pytest.approx(0.125 * total)
+    assert vehicle.m1_kg + vehicle.m2_kg == pytest.approx(total)
