@@ -39,7 +39,7 @@ def screen_one(path: str, noise: str = "gp") -> dict:
     """
     from bayescrash.diagnosis.run import recording_fitter
     from bayescrash.inference.likelihood import LikelihoodConfig
-    from bayescrash.model.physics import registered_names
+    from bayescrash.model.physics import candidate_names
 
     warnings.simplefilter("ignore")
     start = time.perf_counter()
@@ -48,7 +48,7 @@ def screen_one(path: str, noise: str = "gp") -> dict:
     _, make_fit, _ = recording_fitter(path, None, None, config, np.random.default_rng(0))
     base = make_fit((), None)
     rows = []
-    for name in registered_names():
+    for name in candidate_names():
         fit = make_fit((name,), base)
         rows.append(
             {
