@@ -16,6 +16,10 @@ import numpy as np
 from bayescrash.errors import InvalidParameterError
 from bayescrash.model.priors import Prior
 
+#: The force-hook attributes of an extension, one per element in element order:
+#: 1 barrier-m1 (front), 2 m1-m2 (link), 3 barrier-m2 (rails).
+FORCE_HOOKS: tuple[str, ...] = ("front_hook", "link_hook", "rail_hook")
+
 #: Crash phases an extension can declare (where its effect shows in the pulse).
 PHASES: tuple[str, ...] = ("onset", "loading", "peak", "unloading", "rebound", "whole_pulse")
 
@@ -136,7 +140,7 @@ class Extension:
     @classmethod
     def has_force_law(cls) -> bool:
         """True when the extension changes the equations of motion."""
-        return any(h is not None for h in (cls.front_hook, cls.link_hook, cls.rail_hook))
+        return any(getattr(cls, h) is not None for h in FORCE_HOOKS)
 
     @classmethod
     def has_transform(cls) -> bool:
