@@ -39,7 +39,7 @@ def screen_one(path: str, noise: str = "gp") -> dict:
     """
     from bayescrash.diagnosis.run import recording_fitter
     from bayescrash.inference.likelihood import LikelihoodConfig
-    from bayescrash.model.physics import candidate_names
+    from bayescrash.model.physics import candidate_names, mechanism_of
 
     warnings.simplefilter("ignore")
     start = time.perf_counter()
@@ -52,7 +52,8 @@ def screen_one(path: str, noise: str = "gp") -> dict:
         fit = make_fit((name,), base)
         rows.append(
             {
-                "mechanism": name,
+                "mechanism": mechanism_of(name),
+                "extension": name,
                 "n_extra": fit.n_dim - base.n_dim,
                 "delta_loglik_map": fit.loglik_map - base.loglik_map,
                 "delta_log_post_map": fit.log_post_map - base.log_post_map,

@@ -136,6 +136,7 @@ def score(results: list[dict], data_dir: Path) -> dict:
                     row[f"{pname}_covered"] = bool(inside)
         best = summary["candidates"][0] if summary["candidates"] else {}
         row["best_candidate"] = best.get("mechanism")
+        row["best_form"] = best.get("extension")
         row["best_log_bf"] = best.get("delta_log_evidence")
         row["best_delta_elpd"] = best.get("delta_elpd")
         row["best_delta_elpd_se"] = best.get("delta_elpd_se")

@@ -20,6 +20,7 @@ from bayescrash.diagnosis.fitting import (
     sample_and_score,
 )
 from bayescrash.inference.sampler import SamplerSettings
+from bayescrash.model.physics import mechanism_of as registry_mechanism
 
 #: Default decision rule: the least Laplace log Bayes factor over the parent model that
 #: names a mechanism (fixed on the development sets; see docs/diagnosis.md#the-decision-rule).
@@ -83,7 +84,7 @@ class Ranking:
         rows = []
         for name, fit in self.screened.items():
             row = {
-                "mechanism": name,
+                "extension": name,
                 "delta_log_evidence": log_bayes_factor(fit, self.baseline),
                 "delta_loglik_map": fit.loglik_map - self.baseline.loglik_map,
                 "n_extra_parameters": fit.n_dim - self.baseline.n_dim,
@@ -133,6 +134,7 @@ def rank_mechanisms(
     progress: Callable[[str], None] = lambda _: None,
     baseline_settings: SamplerSettings | None = None,
     reference_settings: SamplerSettings = SCORING_SETTINGS,
+    mechanism_of: Callable[[str], str] = registry_mechanism,
 ) -> Ranking:
     """Run the whole selection (see module docstring).
 
@@ -159,6 +161,9 @@ def rank_mechanisms(
     reference_settings : SamplerSettings
         Sampler caps of the baseline's run when a mechanism is named: it is then only
         the "before" reference of the checks, ratings and ELPD difference.
+    mechanism_of : callable
+        The catalogue mechanism of a candidate (default: the extension registry's);
+        the greedy step does not add a second form of a mechanism already named.
 
     Notes
     -----
@@ -187,13 +192,19 @@ def rank_mechanisms(
         return Ranking(base, screened, "none", base, [], comparisons)
     final, mechanisms = screened[best], [best]
     if greedy:
-        final, mechanisms = _greedy_step(make_fit, candidates, final, rule, comparisons, progress)
+        final, mechanisms = _greedy_step(
+            make_fit, candidates, final, rule, comparisons, progress, mechanism_of
+        )
     return Ranking(base, screened, best, final, mechanisms, comparisons)
 
 
-def _greedy_step(make_fit, candidates, winner, rule, comparisons, progress):
-    """Try each remaining extension on top of ``winner``; keep one if it clears the bar."""
-    rest = [c for c in candidates if c not in winner.extensions]
+def _greedy_step(make_fit, candidates, winner, rule, comparisons, progress, mechanism_of):
+    """Try each remaining mechanism on top of ``winner``; keep one if it clears the bar.
+
+    A form of a mechanism the winner already has (``Extension.mechanism``) is not tried.
+    """
+    named = {mechanism_of(e) for e in winner.extensions}
+    rest = [c for c in candidates if mechanism_of(c) not in named]
     if not rest:
         return winner, list(winner.extensions)
     fits = {}

@@ -28,7 +28,12 @@ from bayescrash.inference.observations import observations_from_recording, parse
 from bayescrash.inference.rating import ChannelCurves, channel_curves, ratings_json
 from bayescrash.inference.sampler import SamplerSettings, single_threaded_blas
 from bayescrash.inference.summary import SCHEMA_STATS, describe
-from bayescrash.model.physics import candidate_names, get_extension
+from bayescrash.model.physics import (
+    candidate_names,
+    get_extension,
+    mechanism_label,
+    mechanism_of,
+)
 from bayescrash.model.vehicle import Vehicle
 from bayescrash.propagation.model_form import SCALES, allowance, channel_configuration
 from bayescrash.propagation.occupant import RestraintPriors
@@ -78,8 +83,19 @@ class Diagnosis:
 
     @property
     def verdict(self) -> str:
-        """The mechanism named, or ``"none"``."""
-        return self.ranking.verdict
+        """The catalogue mechanism named, or ``"none"``."""
+        v = self.ranking.verdict
+        return v if v == "none" else mechanism_of(v)
+
+    @property
+    def mechanisms(self) -> list[str]:
+        """Catalogue mechanisms of the final model, in the order they were added."""
+        return [mechanism_of(e) for e in self.ranking.mechanisms]
+
+    @property
+    def extensions(self) -> list[str]:
+        """The final model's extensions (the form of each mechanism), in order."""
+        return list(self.ranking.mechanisms)
 
     def curves(self) -> dict[str, dict[str, ChannelCurves]]:
         """Full-rate curves per channel of ``"baseline"`` and ``"extended"`` (cached).
@@ -101,7 +117,8 @@ class Diagnosis:
         sampling = (base_sampling if final is base else final.sampling()) or {}
         out = {
             "verdict": self.verdict,
-            "mechanisms": list(self.ranking.mechanisms),
+            "mechanisms": self.mechanisms,
+            "extensions": self.extensions,
             "mismatch_windows": [w.as_dict() for w in self.windows],
             "baseline": {
                 "rmse_mps2": checks.rmse(base),
@@ -168,14 +185,15 @@ def _candidates(ranking: Ranking) -> list[dict]:
     rows = []
     for row in ranking.candidate_table():
         entry = {
-            "mechanism": row["mechanism"],
+            "mechanism": mechanism_of(row["extension"]),
+            "extension": row["extension"],
             "delta_log_evidence": row["delta_log_evidence"],
             "delta_loglik_map": row["delta_loglik_map"],
         }
         for key in ("delta_elpd", "delta_elpd_se", "pareto_k_max", "pareto_k_bad"):
             if key in row:
                 entry[key] = row[key]
-        entry["phase"] = get_extension(row["mechanism"]).phase
+        entry["phase"] = get_extension(row["extension"]).phase
         rows.append(entry)
     return rows
 
@@ -470,7 +488,7 @@ def explain(d: Diagnosis) -> str:
                 )
             text += ")"
         return text + "."
-    ext = get_extension(d.verdict)
+    ext = get_extension(d.ranking.verdict)
     delta, se = elpd_difference(final, base)
     agree = sum(w.phase == ext.phase or ext.phase == "whole_pulse" for w in d.windows)
     phase_text = (
@@ -480,7 +498,7 @@ def explain(d: Diagnosis) -> str:
         else f"no window was located, so the evidence is spread over the pulse "
         f"(the mechanism shows in the {ext.phase} phase)"
     )
-    names = " and then ".join(m.replace("_", " ") for m in d.ranking.mechanisms)
+    names = " and then ".join(mechanism_label(e).replace("_", " ") for e in d.ranking.mechanisms)
     first = d.ranking.comparisons[0]
     decided = max(first["delta_loglik_by_evidence"].items(), key=lambda kv: kv[1])
     means = {k: v["mean"] for k, v in _param_stats(final, extension_only=True).items()}

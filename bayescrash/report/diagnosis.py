@@ -12,6 +12,7 @@ import numpy as np
 
 from bayescrash.diagnosis import checks
 from bayescrash.inference.convergence import RULE
+from bayescrash.model.physics import mechanism_label
 from bayescrash.propagation.sensor import OCCUPANT_LOADS, SENSOR_METRICS
 from bayescrash.report.calibration import RATING_KEYS
 from bayescrash.report.html import Document, write_document
@@ -114,7 +115,7 @@ def plot_candidates(diagnosis, ax=None):
     ax.axvline(0, color="k", lw=0.8)
     ax.axvline(diagnosis.rule.min_log_bf, color="gray", ls="--", lw=0.8, label="decision bar")
     ax.set_xscale("symlog", linthresh=10.0)
-    ax.set_yticks(y, [r["mechanism"] for r in rows])
+    ax.set_yticks(y, [mechanism_label(r["extension"]) for r in rows])
     ax.set_ylim(-0.6, len(rows) - 0.4)
     ax.set(xlabel="gain over the linear model", title="Candidate physics")
     ax.legend(fontsize=8)
@@ -164,14 +165,16 @@ def answer(summary: dict) -> str:
         said = "the paper's linear model is not beaten by any candidate physics"
         if best:
             said += (
-                f"; the best candidate, {best['mechanism']}, has a log Bayes factor of "
-                f"{best['delta_log_evidence']:.1f}, short of the rule's bar of {bar:g}"
+                f"; the best candidate, {mechanism_label(best['extension'])}, has a log "
+                f"Bayes factor of {best['delta_log_evidence']:.1f}, short of the rule's "
+                f"bar of {bar:g}"
             )
     else:
         first = summary["greedy_steps"][0]
         gain = summary["final_vs_baseline"]
         said = (
-            f"the linear model misses {' and '.join(summary['mechanisms'])}: the log Bayes "
+            f"the linear model misses "
+            f"{' and '.join(mechanism_label(e) for e in summary['extensions'])}: the log Bayes "
             f"factor of the first is {first['delta_log_evidence']:.1f} (the rule asks more "
             f"than {bar:g}), and the final model gains {gain['delta_elpd']:.1f} +/- "
             f"{gain['se']:.1f} ELPD out of sample"
@@ -272,11 +275,11 @@ def write_report(diagnosis, summary: dict, out_dir: Path) -> dict[str, Path]:
         ),
     )
     doc.table(
-        ["mechanism", "phase", "log Bayes factor", "loglik gain at mode", "ELPD gain", "se",
+        ["mechanism (form)", "phase", "log Bayes factor", "loglik gain at mode", "ELPD gain", "se",
          "max Pareto k"],
         [
             [
-                c["mechanism"],
+                mechanism_label(c["extension"]),
                 c["phase"],
                 c["delta_log_evidence"],
                 c["delta_loglik_map"],

@@ -14,6 +14,11 @@ from bayescrash.inference.sampler import SamplerSettings
 LONG = SamplerSettings(min_steps=800, chunk=400, max_steps=2400)
 
 
+def _own_name(name):
+    """Each made-up candidate is a mechanism of its own."""
+    return name
+
+
 class _Lik:
     """Stands in for a CrashLikelihood: one channel whose terms sum to ``loglik``."""
 
@@ -58,7 +63,8 @@ def test_largest_bayes_factor_wins_and_a_second_must_clear_the_bar_too(sampled):
     table = {(): 0.0, ("a",): 10.0, ("b",): 4.0, ("c",): -3.0,
              ("a", "b"): 11.0, ("a", "c"): 20.0}  # fmt: skip
     r = rank_mechanisms(_make_fit(table), ["a", "b", "c"], np.random.default_rng(0),
-                        DecisionRule(min_log_bf=3.0), baseline_settings=LONG)  # fmt: skip
+                        DecisionRule(min_log_bf=3.0), baseline_settings=LONG,
+                        mechanism_of=_own_name)  # fmt: skip
     assert r.verdict == "a" and r.mechanisms == ["a", "c"]
     assert [c["delta_log_evidence"] for c in r.comparisons] == [10.0, 10.0]
     assert [c["against"] for c in r.comparisons] == ["linear", "a"]
@@ -67,13 +73,13 @@ def test_largest_bayes_factor_wins_and_a_second_must_clear_the_bar_too(sampled):
     # reference, gets the short caps
     assert sampled == [("linear", SCORING_SETTINGS)]
     rows = r.candidate_table()
-    assert [row["mechanism"] for row in rows] == ["a", "b", "c"]
+    assert [row["extension"] for row in rows] == ["a", "b", "c"]
 
 
 def test_a_second_mechanism_under_the_bar_is_refused(sampled):
     table = {(): 0.0, ("a",): 10.0, ("b",): 4.0, ("a", "b"): 12.9}
     r = rank_mechanisms(_make_fit(table), ["a", "b"], np.random.default_rng(0),
-                        DecisionRule(min_log_bf=3.0))  # fmt: skip
+                        DecisionRule(min_log_bf=3.0), mechanism_of=_own_name)  # fmt: skip
     assert r.mechanisms == ["a"] and r.final.label == "a"
     assert r.comparisons[1]["accepted"] is False
 
@@ -82,7 +88,8 @@ def test_under_the_bar_the_verdict_is_none_and_the_leader_is_scored(sampled):
     table = {(): 0.0, ("a",): 2.9, ("b",): 1.0}
     r = rank_mechanisms(_make_fit(table), ["a", "b"], np.random.default_rng(0),
                         DecisionRule(min_log_bf=3.0), n_scored=1,
-                        baseline_settings=LONG)  # fmt: skip
+                        baseline_settings=LONG,
+                        mechanism_of=_own_name)  # fmt: skip
     assert r.verdict == "none" and r.final is r.baseline and r.mechanisms == []
     assert r.comparisons[0]["candidate"] == "a" and r.comparisons[0]["accepted"] is False
     # the baseline is the reported model: the long caps; the leader is scored briefly
@@ -111,7 +118,8 @@ def test_a_baseline_stuck_at_a_local_mode_is_refitted_before_the_decision(sample
         return _fit(extensions, log_z, log_z + 2.0)
 
     r = rank_mechanisms(make_fit, ["a", "b"], np.random.default_rng(0),
-                        DecisionRule(min_log_bf=3.0), baseline_settings=LONG)  # fmt: skip
+                        DecisionRule(min_log_bf=3.0), baseline_settings=LONG,
+                        mechanism_of=_own_name)  # fmt: skip
     assert ((), "a") in calls  # refitted from the leader's mode
     assert r.baseline.log_evidence == 8.0
     assert any("refitted from a" in note for note in r.baseline.notes)
@@ -134,7 +142,24 @@ def test_a_refit_that_does_not_raise_the_posterior_leaves_the_baseline(sampled):
         return fit
 
     r = rank_mechanisms(make_fit, ["a", "b"], np.random.default_rng(0),
-                        DecisionRule(min_log_bf=3.0))  # fmt: skip
+                        DecisionRule(min_log_bf=3.0), mechanism_of=_own_name)  # fmt: skip
     assert r.verdict == "a" and r.baseline.log_evidence == 0.0
     assert calls.count(((), "a")) == 1  # one refit tried, not adopted
     assert not r.baseline.notes
+
+
+def test_the_greedy_step_skips_a_second_form_of_the_named_mechanism(sampled):
+    # "a2" is another form of mechanism "a": on top of "a" only "b" is tried
+    table = {(): 0.0, ("a",): 10.0, ("a2",): 9.0, ("b",): 1.0, ("a", "b"): 12.5}
+    tried = []
+    make = _make_fit(table)
+
+    def make_fit(extensions, parent=None):
+        tried.append(tuple(extensions))
+        return make(extensions, parent)
+
+    r = rank_mechanisms(make_fit, ["a", "a2", "b"], np.random.default_rng(0),
+                        DecisionRule(min_log_bf=2.0), baseline_settings=LONG,
+                        mechanism_of=lambda n: n.rstrip("2"))  # fmt: skip
+    assert r.verdict == "a" and r.mechanisms == ["a", "b"]
+    assert ("a", "a2") not in tried and ("a", "b") in tried

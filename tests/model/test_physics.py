@@ -13,7 +13,10 @@ from bayescrash.model.physics import (
     PHASES,
     Extension,
     ParameterSpec,
+    candidate_names,
     get_extension,
+    mechanism_label,
+    mechanism_of,
     register,
     registered_names,
     unregister,
@@ -48,10 +51,18 @@ def test_builtins_registered_with_conventions_names():
     assert set(BUILTIN_EXTENSIONS) >= CONVENTIONS_NAMES
     assert set(registered_names()) >= set(BUILTIN_EXTENSIONS)
     # in the conventions' catalogue order (the diagnosis tries candidates in this order)
-    assert BUILTIN_EXTENSIONS[:7] == (
+    assert BUILTIN_EXTENSIONS[:8] == (
         "plastic_unloading", "contact_separation", "time_offset", "bottoming_out",
-        "progressive_stiffness", "quadratic_damping", "sensor_filter",
+        "progressive_stiffness", "quadratic_damping", "sensor_filter", "rate_hardening",
     )  # fmt: skip
+
+
+def test_a_second_form_reports_as_its_catalogue_mechanism():
+    assert mechanism_of("rate_hardening") == "quadratic_damping"
+    assert mechanism_label("rate_hardening") == "quadratic_damping (as rate_hardening)"
+    assert mechanism_label("quadratic_damping") == "quadratic_damping"
+    for name in candidate_names():
+        assert mechanism_of(name) in CONVENTIONS_NAMES, name
 
 
 def test_builtins_are_discovered_from_the_package_modules():

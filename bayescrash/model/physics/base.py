@@ -61,6 +61,9 @@ class Extension:
     """Base class of physics extensions; subclasses set the class attributes."""
 
     name: ClassVar[str] = ""
+    #: The catalogue mechanism (docs/conventions.md) this extension is a form of, when
+    #: that is not its own name: verdicts and ``diagnosis.json`` report the mechanism.
+    mechanism: ClassVar[str] = ""
     meaning: ClassVar[str] = ""
     phase: ClassVar[str] = "whole_pulse"
     parameters: ClassVar[tuple[ParameterSpec, ...]] = ()
@@ -185,6 +188,17 @@ def get_extension(name: str) -> type[Extension]:
         raise InvalidParameterError(
             f"unknown physics extension {name!r}; known: {sorted(_REGISTRY)}"
         ) from None
+
+
+def mechanism_of(name: str) -> str:
+    """The catalogue mechanism extension ``name`` reports as (its own name by default)."""
+    return get_extension(name).mechanism or name
+
+
+def mechanism_label(name: str) -> str:
+    """``"mechanism"``, or ``"mechanism (as form)"`` for a second form of a mechanism."""
+    mechanism = mechanism_of(name)
+    return mechanism if mechanism == name else f"{mechanism} (as {name})"
 
 
 def candidate_names() -> tuple[str, ...]:
