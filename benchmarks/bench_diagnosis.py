@@ -88,7 +88,7 @@ def one(path: Path) -> dict:
         "recording": path.name,
         "wall_s": total,
         "verdict": result.verdict,
-        "mechanisms": list(ranking.mechanisms),
+        "mechanisms": result.mechanisms,
         "mcmc_runs": n_sampled,
         "baseline_steps": int(ranking.baseline.chain.n_steps),
         "baseline_stopped_by": ranking.baseline.chain.stopped_by,

@@ -70,7 +70,7 @@ def run_one(path: str, channels: list[str] | None) -> dict:
     row = {
         "name": Path(path).stem,
         "configuration": channel_configuration(d.ranking.final.likelihood),
-        "mechanisms": list(d.ranking.mechanisms),
+        "mechanisms": d.mechanisms,
         "wall_s": time.perf_counter() - start,
     }
     for q, t in zip(BARRIER_QUANTITIES, ("peak_N", "peak_time_s"), strict=True):

@@ -89,7 +89,7 @@ def predict_one(path: str, channels: list[str] | None = None) -> dict:
     out = {
         "name": Path(path).stem,
         "verdict": d.verdict,
-        "mechanisms": list(d.ranking.mechanisms),
+        "mechanisms": d.mechanisms,
         "n_draws": int(theta.shape[0]),
         "stopped_by": None if fit.chain is None else fit.chain.stopped_by,
         "wall_s": time.perf_counter() - start,
