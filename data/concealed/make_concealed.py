@@ -35,14 +35,16 @@ from bayescrash.inference.synthetic import (
 )
 from bayescrash.model.crash_model import CrashModel
 from bayescrash.model.paper import PAPER_REGRESSION
-from bayescrash.model.physics import candidate_names
+from bayescrash.model.physics import candidate_names, mechanism_of
 from bayescrash.model.vehicle import Vehicle
 from bayescrash.recordings import RecordingMetadata, write_recording_csv
 from bayescrash.signal.grid import TimeGrid
 
 HERE = Path(__file__).resolve().parent
 DEFAULT_SEED = 20260
-MECHANISMS = candidate_names()  # the seven mechanisms of CONVENTIONS.md, in its order
+# the seven mechanisms of CONVENTIONS.md, in its order, each in its own form (a second
+# form such as rate_hardening is not drawn: this set was made before it existed)
+MECHANISMS = tuple(n for n in candidate_names() if mechanism_of(n) == n)
 TARGET_RATIO = (1.2, 2.0)
 NOISE_FRACTION = (0.01, 0.05)  # noise RMS over the peak |acceleration|
 MAX_LS_RATIO = 1.6

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bayescrash.model.physics import candidate_names
+from bayescrash.model.physics import candidate_names, mechanism_of
 from bayescrash.recordings import load_recording
 
 FOLDER = Path(__file__).resolve().parents[2] / "data" / "concealed"
@@ -38,11 +38,13 @@ def _load_script():
 
 
 def test_coverage(truths):
+    # every catalogue mechanism (a second form such as rate_hardening is one of them)
+    mechanisms = {mechanism_of(n) for n in candidate_names()}
     counts = Counter(t["mechanism"] for t in truths.values())
-    for mech in candidate_names():
+    for mech in mechanisms:
         assert counts[mech] >= 3, mech
     assert counts["none"] >= 3
-    assert set(counts) <= {*candidate_names(), "none"}
+    assert set(counts) <= {*mechanisms, "none"}
 
 
 def test_effects_are_concealed(truths):
