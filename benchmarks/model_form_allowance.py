@@ -133,6 +133,10 @@ def cmd_fit(args) -> int:
         "coverage": TARGET_COVERAGE,
         "corrections": {},
     }
+    # corrections another script fitted (each with its own fitted_on) are kept
+    if MODEL_FORM_FILE.exists():
+        old = json.loads(MODEL_FORM_FILE.read_text()).get("corrections", {})
+        table["corrections"].update({k: v for k, v in old.items() if k not in QUANTITIES})
     for q in QUANTITIES:
         table["corrections"][q] = {}
         for cfg in sorted({r["configuration"] for r in rows}):

@@ -29,6 +29,7 @@ __all__ = [
     "allowance",
     "channel_configuration",
     "conformal_correction",
+    "correction",
 ]
 
 #: Coverage the corrected intervals aim at.
@@ -110,22 +111,38 @@ def allowance(quantity: str, configuration: str, q05: float, q95: float) -> dict
         fitted on and ``fitted_on`` (their provenance); None when no correction was
         fitted for this quantity and configuration.
     """
-    table = _table()
-    entry = table.get("corrections", {}).get(quantity, {}).get(configuration)
-    if entry is None or not math.isfinite(entry["correction"]):
+    entry = correction(quantity, configuration)
+    if entry is None or not (math.isfinite(q05) and math.isfinite(q95)):
         return None
     fwd, inv = SCALES[quantity]
-    q = max(float(entry["correction"]), 0.0)  # an allowance widens, never narrows
-    if not (math.isfinite(q05) and math.isfinite(q95)):
-        return None
+    q = entry["correction"]
     lo, hi = float(inv(fwd(q05) - q)), float(inv(fwd(q95) + q))
     if fwd is _identity:
         lo = max(lo, 0.0)
     return {
         "q05": lo,
         "q95": hi,
-        "correction": q,
         "scale": "log" if fwd is np.log else "linear",
+        **entry,
+    }
+
+
+def correction(quantity: str, configuration: str) -> dict | None:
+    """The fitted correction of ``quantity`` under ``configuration``, or None.
+
+    Returns
+    -------
+    dict or None
+        ``correction`` (>= 0: an allowance widens, never narrows), the number ``n``
+        of development cases it was fitted on and ``fitted_on`` (their provenance: the
+        entry's own, else the table's); None when none was fitted.
+    """
+    table = _table()
+    entry = table.get("corrections", {}).get(quantity, {}).get(configuration)
+    if entry is None or not math.isfinite(entry["correction"]):
+        return None
+    return {
+        "correction": max(float(entry["correction"]), 0.0),
         "n": int(entry["n"]),
-        "fitted_on": table.get("fitted_on", ""),
+        "fitted_on": entry.get("fitted_on", table.get("fitted_on", "")),
     }

@@ -2,7 +2,8 @@
 
 The band of a withheld channel is the model's velocity for posterior draws plus a
 draw of sensor noise and model discrepancy; the withheld channel's discrepancy
-amplitude and time scale were never fitted, so they come from their priors. See
+amplitude and time scale were never fitted, so they come from their priors. A
+model-form allowance fitted where the truth is known widens it. See
 docs/calibration.md#predicting-a-withheld-channel.
 """
 
@@ -12,9 +13,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from bayescrash.errors import InvalidParameterError
 from bayescrash.inference.likelihood import CrashLikelihood, LikelihoodConfig
 from bayescrash.inference.observations import Observation
 from bayescrash.model.crash_model import CrashModel
+from bayescrash.propagation.model_form import correction
 
 
 @dataclass(frozen=True)
@@ -35,20 +38,59 @@ class VelocityBand:
     recorded: np.ndarray
     q05: np.ndarray
     q95: np.ndarray
+    allowance_mps: float = 0.0
+
+    @property
+    def lower(self) -> np.ndarray:
+        """Lower edge of the band widened by the allowance (m/s), shape (m,)."""
+        return self.q05 - self.allowance_mps
+
+    @property
+    def upper(self) -> np.ndarray:
+        """Upper edge of the band widened by the allowance (m/s), shape (m,)."""
+        return self.q95 + self.allowance_mps
 
     @property
     def coverage(self) -> float:
-        """Fraction of samples whose recorded velocity lies inside the band."""
+        """Fraction of samples whose recorded velocity lies inside the widened band."""
+        return float(np.mean((self.recorded >= self.lower) & (self.recorded <= self.upper)))
+
+    @property
+    def coverage_posterior(self) -> float:
+        """The same for the posterior-predictive band alone (no allowance)."""
         return float(np.mean((self.recorded >= self.q05) & (self.recorded <= self.q95)))
 
     @property
     def mean_width(self) -> float:
-        """Mean width of the band (m/s)."""
-        return float(np.mean(self.q95 - self.q05))
+        """Mean width of the widened band (m/s)."""
+        return float(np.mean(self.upper - self.lower))
 
     def as_dict(self) -> dict:
         """JSON-ready summary."""
-        return {"coverage": self.coverage, "mean_width_mps": self.mean_width, "n": self.times.size}
+        return {
+            "coverage": self.coverage,
+            "mean_width_mps": self.mean_width,
+            "allowance_mps": self.allowance_mps,
+            "coverage_posterior": self.coverage_posterior,
+            "mean_width_posterior_mps": float(np.mean(self.q95 - self.q05)),
+            "n": self.times.size,
+        }
+
+
+#: The model-form quantity of :mod:`bayescrash.propagation.model_form` that holds the
+#: withheld band's allowance, by the configuration the calibration saw.
+ALLOWANCE_QUANTITY = "withheld.velocity_mps"
+
+
+def bundled_allowance(configuration: str) -> float:
+    """The bundled allowance (m/s) of a band predicted from a ``configuration`` fit.
+
+    ``configuration`` is :func:`~bayescrash.propagation.model_form.channel_configuration`
+    of the calibration (``"compartment"``: the engine's band; ``"engine"``: the
+    compartment's); 0 when none was fitted for it.
+    """
+    entry = correction(ALLOWANCE_QUANTITY, configuration)
+    return entry["correction"] if entry else 0.0
 
 
 def withheld_velocity_band(
@@ -59,6 +101,7 @@ def withheld_velocity_band(
     window: tuple[float, float] = (0.0, 0.1),
     config: LikelihoodConfig | None = None,
     n_draws: int = 200,
+    allowance_mps: float | None = None,
 ) -> VelocityBand:
     """90% velocity band of ``observation`` predicted from posterior draws.
 
@@ -77,6 +120,10 @@ def withheld_velocity_band(
         Filter and noise settings (default ``gp`` with velocity every 1 ms).
     n_draws : int
         Posterior draws used.
+    allowance_mps : float, optional
+        Widening of the band on each side (m/s); default the bundled allowance of a
+        band predicted from the other accelerometer (:func:`bundled_allowance` of
+        ``"compartment"`` when the withheld channel is on m1, else ``"engine"``).
 
     Returns
     -------
@@ -99,4 +146,8 @@ def withheld_velocity_band(
         draw = ch.noise.simulate(rng, m, {k: float(v[i]) for k, v in hyper.items()})
         reps[i] = velocity[i] + draw[ch.data.size :]
     q05, q95 = np.quantile(reps, [0.05, 0.95], axis=0)
-    return VelocityBand(ch.velocity.times, ch.velocity.data, q05, q95)
+    if allowance_mps is None:
+        allowance_mps = bundled_allowance("compartment" if obs.mass == "m1" else "engine")
+    if not (np.isfinite(allowance_mps) and allowance_mps >= 0.0):
+        raise InvalidParameterError(f"allowance_mps must be >= 0, got {allowance_mps!r}")
+    return VelocityBand(ch.velocity.times, ch.velocity.data, q05, q95, float(allowance_mps))

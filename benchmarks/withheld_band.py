@@ -1,0 +1,198 @@
+"""The withheld-channel velocity band: how often it holds where the truth is known.
+
+Calibrated on one accelerometer, the model predicts the other's velocity
+(:func:`bayescrash.propagation.withheld.withheld_velocity_band`): posterior draws of
+the model plus sensor noise and a discrepancy drawn from its prior. On v10146 that
+band held 43% (engine from the crossmember) and 10% (the other way) of the samples
+from 0 to 100 ms (docs/calibration.md#predicting-a-withheld-channel). This script
+measures the band on the truth simulator's calibration sets, where both channels are
+recorded, and fits an allowance that makes it honest:
+
+``run``: for every recording of SET_DIR, calibrate on the compartment alone
+(``body:m2``) and predict the engine's velocity band, then the other way round
+(``engine:m1`` predicting ``body``), with plastic unloading as on v10146 and the
+default likelihood; append per recording and direction the band and the recorded
+velocity every 1 ms (JSON lines; a rerun skips what is there).
+
+``fit``: the split-conformal allowance of each direction (the score of a sample is how
+far the recorded velocity lies outside the band, pooled over samples and cars; the
+allowance is its 90% quantile), merged into ``bayescrash/resources/model_form.json``
+as the quantity ``withheld.velocity_mps`` by the calibration's channel configuration.
+Run it on the development set only (``python -m truthsim.make_sets --set calibration
+--seed 77``).
+
+``score``: the fraction of samples inside the band and its mean width, without and
+with the bundled allowance, on another set (the report set ``data/truth/calibration``).
+
+    OPENBLAS_NUM_THREADS=1 python benchmarks/withheld_band.py run SET_DIR --out F.jsonl
+        [--jobs 2] [--limit N]
+    python benchmarks/withheld_band.py fit F.jsonl [--source TEXT]
+    python benchmarks/withheld_band.py score F.jsonl
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import sys
+import time
+import warnings
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+import numpy as np
+
+#: The calibration's configuration (model_form.channel_configuration) -> the calibrated
+#: and the withheld channel (truthsim's channel names and masses).
+DIRECTIONS = {"compartment": ("body:m2", "engine:m1"), "engine": ("engine:m1", "body:m2")}
+EXTENSIONS = ("plastic_unloading",)
+
+
+def run_one(path: str, seed: int = 1) -> list[dict]:
+    """Both directions on one recording."""
+    from bayescrash import calibrate, load_recording
+    from bayescrash.inference.calibrate import posterior_model_draws
+    from bayescrash.inference.observations import observations_from_recording
+    from bayescrash.propagation.withheld import withheld_velocity_band
+
+    warnings.simplefilter("ignore")
+    rec = load_recording(path)
+    rows = []
+    for direction, (fitted, withheld) in DIRECTIONS.items():
+        start = time.perf_counter()
+        res = calibrate(rec, [fitted], extensions=EXTENSIONS, seed=seed)
+        lik = res.likelihood
+        draws = posterior_model_draws(res.idata, lik.parameter_names[: lik.n_model])
+        obs = observations_from_recording(rec, [withheld])[0]
+        band = withheld_velocity_band(
+            lik.model, draws, obs, np.random.default_rng(seed), allowance_mps=0.0
+        )
+        rows.append(
+            {
+                "name": Path(path).stem,
+                "direction": direction,
+                "converged": bool(res.summary["converged"]),
+                "wall_s": time.perf_counter() - start,
+                "times": band.times.tolist(),
+                "recorded": band.recorded.tolist(),
+                "q05": band.q05.tolist(),
+                "q95": band.q95.tolist(),
+            }
+        )
+    return rows
+
+
+def load(paths: list[Path]) -> dict[str, list[dict]]:
+    """Rows of the JSON-lines files, by direction."""
+    out: dict[str, list[dict]] = {d: [] for d in DIRECTIONS}
+    for p in paths:
+        for line in p.read_text().splitlines():
+            if line.strip():
+                row = json.loads(line)
+                out[row["direction"]].append(row)
+    return out
+
+
+def scores(rows: list[dict]) -> np.ndarray:
+    """How far each recorded sample lies outside its band (negative inside), pooled."""
+    return np.concatenate(
+        [
+            np.maximum(np.subtract(r["q05"], r["recorded"]), np.subtract(r["recorded"], r["q95"]))
+            for r in rows
+        ]
+    )
+
+
+def cmd_run(args) -> int:
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    done = set()
+    if args.out.exists():
+        done = {json.loads(line)["name"] for line in args.out.read_text().splitlines() if line}
+    paths = sorted(p for p in args.set_dir.glob("*.csv") if p.with_suffix(".truth.json").exists())
+    paths = [str(p) for p in paths[: args.limit] if p.stem not in done]
+    with ProcessPoolExecutor(args.jobs) as pool, args.out.open("a") as fh:
+        futures = {pool.submit(run_one, p): p for p in paths}
+        for fut in as_completed(futures):
+            rows = fut.result()
+            for row in rows:
+                fh.write(json.dumps(row) + "\n")
+            fh.flush()
+            print(Path(futures[fut]).stem, *(f"{r['wall_s']:.0f} s" for r in rows), flush=True)
+    return 0
+
+
+def cmd_fit(args) -> int:
+    from bayescrash.propagation.model_form import MODEL_FORM_FILE, TARGET_COVERAGE
+    from bayescrash.propagation.withheld import ALLOWANCE_QUANTITY
+
+    by = load(args.files)
+    table = json.loads(MODEL_FORM_FILE.read_text()) if MODEL_FORM_FILE.exists() else {}
+    entries = {}
+    for configuration, rows in by.items():
+        if not rows:
+            continue
+        s = np.sort(scores(rows))
+        k = int(np.ceil((s.size + 1) * TARGET_COVERAGE))
+        entries[configuration] = {
+            "correction": float(max(s[k - 1], 0.0)),
+            "n": len(rows),
+            "fitted_on": f"{args.source}, {datetime.date.today().isoformat()}",
+        }
+        inside = np.mean(s <= 0)
+        print(f"{configuration:12s} {len(rows)} cars: {inside:.0%} of samples inside the band, "
+              f"allowance {entries[configuration]['correction']:.3f} m/s")  # fmt: skip
+    table.setdefault("corrections", {})[ALLOWANCE_QUANTITY] = entries
+    MODEL_FORM_FILE.write_text(json.dumps(table, indent=1) + "\n")
+    print(f"written to {MODEL_FORM_FILE}")
+    return 0
+
+
+def cmd_score(args) -> int:
+    from bayescrash.propagation.withheld import bundled_allowance
+
+    by = load(args.files)
+    table = {}
+    for direction, rows in by.items():
+        if not rows:
+            continue
+        q = bundled_allowance(direction)
+        inside = [np.mean(np.asarray(scores([r])) <= 0) for r in rows]
+        inside_q = [np.mean(np.asarray(scores([r])) <= q) for r in rows]
+        width = [np.mean(np.subtract(r["q95"], r["q05"])) for r in rows]
+        table[direction] = {
+            "n_cars": len(rows),
+            "allowance_mps": q,
+            "inside_band": float(np.mean(inside)),
+            "inside_band_with_allowance": float(np.mean(inside_q)),
+            "cars_with_80pct_inside": int(np.sum(np.asarray(inside) >= 0.8)),
+            "cars_with_80pct_inside_with_allowance": int(np.sum(np.asarray(inside_q) >= 0.8)),
+            "mean_width_mps": float(np.mean(width)),
+            "mean_width_with_allowance_mps": float(np.mean(width) + 2 * q),
+        }
+    print(json.dumps(table, indent=1))
+    if args.json:
+        args.json.write_text(json.dumps(table, indent=1) + "\n")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run")
+    r.add_argument("set_dir", type=Path)
+    r.add_argument("--out", type=Path, required=True)
+    r.add_argument("--jobs", type=int, default=2)
+    r.add_argument("--limit", type=int, default=None)
+    f = sub.add_parser("fit")
+    f.add_argument("files", nargs="+", type=Path)
+    f.add_argument("--source", required=True, help="what the rows were measured on")
+    s = sub.add_parser("score")
+    s.add_argument("files", nargs="+", type=Path)
+    s.add_argument("--json", type=Path, default=None)
+    args = p.parse_args(argv)
+    return {"run": cmd_run, "fit": cmd_fit, "score": cmd_score}[args.cmd](args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
