@@ -14,10 +14,11 @@ recorded, and fits an allowance that makes it honest:
 default likelihood; append per recording and direction the band and the recorded
 velocity every 1 ms (JSON lines; a rerun skips what is there).
 
-``fit``: the split-conformal allowance of each direction (the score of a sample is how
-far the recorded velocity lies outside the band, pooled over samples and cars; the
-allowance is its 90% quantile), merged into ``bayescrash/resources/model_form.json``
-as the quantity ``withheld.velocity_mps`` by the calibration's channel configuration.
+``fit``: the split-conformal allowance of each direction, one per sample time (the
+score of a car at a time is how far its recorded velocity lies outside the band; the
+allowance is the ``ceil(0.9 (n + 1))``-th smallest over the n cars), merged into
+``bayescrash/resources/model_form.json`` as the quantity ``withheld.velocity_mps`` by
+the calibration's channel configuration.
 Run it on the development set only (``python -m truthsim.make_sets --set calibration
 --seed 77``).
 
@@ -132,16 +133,22 @@ def cmd_fit(args) -> int:
     for configuration, rows in by.items():
         if not rows:
             continue
-        s = np.sort(scores(rows))
-        k = int(np.ceil((s.size + 1) * TARGET_COVERAGE))
+        # one split-conformal correction per sample time, over the cars
+        per_car = np.array([scores([r]) for r in rows])  # (n_cars, n_times)
+        k = int(np.ceil((len(rows) + 1) * TARGET_COVERAGE))
+        if k > len(rows):
+            raise SystemExit(f"{configuration}: {len(rows)} cars are too few for 90%")
+        q = np.maximum(np.sort(per_car, axis=0)[k - 1], 0.0)
         entries[configuration] = {
-            "correction": float(max(s[k - 1], 0.0)),
+            "correction": float(q.mean()),
             "n": len(rows),
             "fitted_on": f"{args.source}, {datetime.date.today().isoformat()}",
+            "times_s": [round(t, 6) for t in rows[0]["times"]],
+            "allowance_mps": [round(float(v), 4) for v in q],
         }
-        inside = np.mean(s <= 0)
-        print(f"{configuration:12s} {len(rows)} cars: {inside:.0%} of samples inside the band, "
-              f"allowance {entries[configuration]['correction']:.3f} m/s")  # fmt: skip
+        print(f"{configuration:12s} {len(rows)} cars: {np.mean(per_car <= 0):.0%} of samples "
+              f"inside the band; allowance mean {q.mean():.2f} m/s, "
+              f"{q[9]:.2f} at 10 ms, {q[49]:.2f} at 50 ms, {q[-1]:.2f} at 100 ms")  # fmt: skip
     table.setdefault("corrections", {})[ALLOWANCE_QUANTITY] = entries
     MODEL_FORM_FILE.write_text(json.dumps(table, indent=1) + "\n")
     print(f"written to {MODEL_FORM_FILE}")
@@ -156,19 +163,19 @@ def cmd_score(args) -> int:
     for direction, rows in by.items():
         if not rows:
             continue
-        q = bundled_allowance(direction)
-        inside = [np.mean(np.asarray(scores([r])) <= 0) for r in rows]
-        inside_q = [np.mean(np.asarray(scores([r])) <= q) for r in rows]
+        q = bundled_allowance(direction, np.asarray(rows[0]["times"]))
+        inside = [np.mean(scores([r]) <= 0) for r in rows]
+        inside_q = [np.mean(scores([r]) <= q) for r in rows]
         width = [np.mean(np.subtract(r["q95"], r["q05"])) for r in rows]
         table[direction] = {
             "n_cars": len(rows),
-            "allowance_mps": q,
+            "allowance_mean_mps": float(q.mean()),
             "inside_band": float(np.mean(inside)),
             "inside_band_with_allowance": float(np.mean(inside_q)),
             "cars_with_80pct_inside": int(np.sum(np.asarray(inside) >= 0.8)),
             "cars_with_80pct_inside_with_allowance": int(np.sum(np.asarray(inside_q) >= 0.8)),
             "mean_width_mps": float(np.mean(width)),
-            "mean_width_with_allowance_mps": float(np.mean(width) + 2 * q),
+            "mean_width_with_allowance_mps": float(np.mean(width) + 2 * q.mean()),
         }
     print(json.dumps(table, indent=1))
     if args.json:

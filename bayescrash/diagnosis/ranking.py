@@ -70,7 +70,12 @@ def loglik_breakdown(fit: CandidateFit, parent: CandidateFit) -> dict[str, float
 
 @dataclass
 class Ranking:
-    """Everything the selection produced."""
+    """Everything the selection produced.
+
+    ``verdict``, ``mechanisms`` and ``screened``'s keys are extension names (the form of
+    each mechanism, e.g. ``rate_hardening``); :class:`~bayescrash.diagnosis.run.Diagnosis`
+    reports them as catalogue mechanisms (``Extension.mechanism``).
+    """
 
     baseline: CandidateFit
     screened: dict[str, CandidateFit]

@@ -480,7 +480,9 @@ def explain(d: Diagnosis) -> str:
             f"of {d.rule.min_log_bf:g}"
         )
         if best:
-            text += f" (best: {best['candidate']}, {best['delta_log_evidence']:+.1f}"
+            text += (
+                f" (best: {mechanism_label(best['candidate'])}, {best['delta_log_evidence']:+.1f}"
+            )
             if "delta_elpd" in best:
                 text += (
                     f"; out of sample {best['delta_elpd']:+.1f} "

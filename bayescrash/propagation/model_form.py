@@ -133,15 +133,17 @@ def correction(quantity: str, configuration: str) -> dict | None:
     Returns
     -------
     dict or None
-        ``correction`` (>= 0: an allowance widens, never narrows), the number ``n``
-        of development cases it was fitted on and ``fitted_on`` (their provenance: the
-        entry's own, else the table's); None when none was fitted.
+        The entry: ``correction`` (>= 0: an allowance widens, never narrows), the
+        number ``n`` of development cases it was fitted on, ``fitted_on`` (their
+        provenance: the entry's own, else the table's) and any further fields it was
+        fitted with; None when none was fitted.
     """
     table = _table()
     entry = table.get("corrections", {}).get(quantity, {}).get(configuration)
     if entry is None or not math.isfinite(entry["correction"]):
         return None
     return {
+        **entry,
         "correction": max(float(entry["correction"]), 0.0),
         "n": int(entry["n"]),
         "fitted_on": entry.get("fitted_on", table.get("fitted_on", "")),

@@ -31,14 +31,16 @@ class VelocityBand:
     recorded : ndarray, shape (m,)
         Velocity change integrated from the recorded channel (m/s).
     q05, q95 : ndarray, shape (m,)
-        The 90% band (m/s).
+        The 90% posterior-predictive band (m/s).
+    allowance_mps : ndarray, shape (m,), or float
+        Model-form allowance added on each side (m/s).
     """
 
     times: np.ndarray
     recorded: np.ndarray
     q05: np.ndarray
     q95: np.ndarray
-    allowance_mps: float = 0.0
+    allowance_mps: np.ndarray | float = 0.0
 
     @property
     def lower(self) -> np.ndarray:
@@ -70,7 +72,7 @@ class VelocityBand:
         return {
             "coverage": self.coverage,
             "mean_width_mps": self.mean_width,
-            "allowance_mps": self.allowance_mps,
+            "allowance_mean_mps": float(np.mean(self.allowance_mps)),
             "coverage_posterior": self.coverage_posterior,
             "mean_width_posterior_mps": float(np.mean(self.q95 - self.q05)),
             "n": self.times.size,
@@ -82,15 +84,29 @@ class VelocityBand:
 ALLOWANCE_QUANTITY = "withheld.velocity_mps"
 
 
-def bundled_allowance(configuration: str) -> float:
-    """The bundled allowance (m/s) of a band predicted from a ``configuration`` fit.
+def bundled_allowance(configuration: str, times: np.ndarray) -> np.ndarray:
+    """The bundled allowance (m/s) at ``times`` of a band predicted from a fit.
 
-    ``configuration`` is :func:`~bayescrash.propagation.model_form.channel_configuration`
-    of the calibration (``"compartment"``: the engine's band; ``"engine"``: the
-    compartment's); 0 when none was fitted for it.
+    Parameters
+    ----------
+    configuration : str
+        :func:`~bayescrash.propagation.model_form.channel_configuration` of the
+        calibration: ``"compartment"`` (the engine's band is predicted) or
+        ``"engine"`` (the compartment's).
+    times : ndarray, shape (m,)
+        Times after contact (s).
+
+    Returns
+    -------
+    ndarray, shape (m,)
+        The fitted allowance interpolated in time (its end values beyond the fitted
+        window); zeros when none was fitted for ``configuration``.
     """
+    times = np.asarray(times, dtype=float)
     entry = correction(ALLOWANCE_QUANTITY, configuration)
-    return entry["correction"] if entry else 0.0
+    if entry is None:
+        return np.zeros(times.shape)
+    return np.interp(times, entry["times_s"], np.maximum(entry["allowance_mps"], 0.0))
 
 
 def withheld_velocity_band(
@@ -120,7 +136,7 @@ def withheld_velocity_band(
         Filter and noise settings (default ``gp`` with velocity every 1 ms).
     n_draws : int
         Posterior draws used.
-    allowance_mps : float, optional
+    allowance_mps : float or ndarray of shape (m,), optional
         Widening of the band on each side (m/s); default the bundled allowance of a
         band predicted from the other accelerometer (:func:`bundled_allowance` of
         ``"compartment"`` when the withheld channel is on m1, else ``"engine"``).
@@ -146,8 +162,12 @@ def withheld_velocity_band(
         draw = ch.noise.simulate(rng, m, {k: float(v[i]) for k, v in hyper.items()})
         reps[i] = velocity[i] + draw[ch.data.size :]
     q05, q95 = np.quantile(reps, [0.05, 0.95], axis=0)
+    times = ch.velocity.times
     if allowance_mps is None:
-        allowance_mps = bundled_allowance("compartment" if obs.mass == "m1" else "engine")
-    if not (np.isfinite(allowance_mps) and allowance_mps >= 0.0):
-        raise InvalidParameterError(f"allowance_mps must be >= 0, got {allowance_mps!r}")
-    return VelocityBand(ch.velocity.times, ch.velocity.data, q05, q95, float(allowance_mps))
+        fitted = "compartment" if obs.mass == "m1" else "engine"
+        allowance = bundled_allowance(fitted, times)
+    else:
+        allowance = np.broadcast_to(np.asarray(allowance_mps, dtype=float), times.shape)
+    if not np.all(np.isfinite(allowance) & (allowance >= 0.0)):
+        raise InvalidParameterError("allowance_mps must be finite and >= 0")
+    return VelocityBand(times, ch.velocity.data, q05, q95, np.array(allowance))

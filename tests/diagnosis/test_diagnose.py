@@ -73,6 +73,11 @@ def test_json_schema(separation_diagnosis):
             assert rating["grade"] == grade(rating["overall"])
     for c in d["candidates"]:
         assert "mechanism" in c and "delta_loglik_map" in c and "delta_log_evidence" in c
+    # each candidate form reports as its catalogue mechanism (physics.mechanism_of)
+    assert {c["extension"]: c["mechanism"] for c in d["candidates"]} == {
+        "contact_separation": "contact_separation", "time_offset": "time_offset"
+    }  # fmt: skip
+    assert d["extensions"] == ["contact_separation"] == d["mechanisms"]
     assert d["decision_rule"]["criterion"] == "laplace_log_bayes_factor"
     first = d["greedy_steps"][0]
     assert first["accepted"] == (first["delta_log_evidence"] > d["decision_rule"]["min_log_bf"])
@@ -331,3 +336,23 @@ def test_caveats_for_a_late_onset():
     both = {"t_offset_s": 0.002, "filter_tau_s": 0.001}
     assert len(measurement_caveats(["sensor_filter", "time_offset"], both)) == 2
     assert measurement_caveats(["plastic_unloading"], both) == []
+
+
+@pytest.mark.slow
+def test_a_truthsim_rate_effect_is_named_quadratic_damping(tmp_path):
+    """The independent truth simulator's Cowper-Symonds rate effect (its concealed set,
+    seed 1, first case; not a set the bar was fixed on) is named ``quadratic_damping``
+    through its rate-hardening form; the ``v|v|`` damper does not fit it, and before the
+    form existed a time offset was named on such cars."""
+    from truthsim.sets import generate
+
+    generate("concealed", 1, tmp_path, limit=1, verbose=False)
+    truth = json.loads((tmp_path / "tc_000.truth.json").read_text())
+    assert truth["mechanisms"] == ["quadratic_damping"]
+    d = diagnose_recording(
+        tmp_path / "tc_000.csv", seed=0, posterior=SCORING_SETTINGS,
+        candidates=("time_offset", "quadratic_damping", "rate_hardening"),
+    ).to_json()  # fmt: skip
+    assert d["verdict"] == "quadratic_damping" and d["extensions"][0] == "rate_hardening"
+    bf = {c["extension"]: c["delta_log_evidence"] for c in d["candidates"]}
+    assert bf["rate_hardening"] > bf["time_offset"] + 2.0 and bf["quadratic_damping"] < 2.0

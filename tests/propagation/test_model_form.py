@@ -84,3 +84,33 @@ def test_channel_configuration():
     assert channel_configuration(lik("m1", "m2")) == "compartment+engine"
     assert channel_configuration(lik("m1")) == "engine"
     assert channel_configuration(lik("m2", "barrier")) == "barrier"
+
+
+def test_an_entry_may_carry_its_own_provenance(table, monkeypatch):
+    fitted = model_form._table()
+    fitted["corrections"]["withheld.velocity_mps"] = {
+        "compartment": {"correction": 0.8, "n": 24, "fitted_on": "another run"}
+    }
+    assert model_form.correction("withheld.velocity_mps", "compartment") == {
+        "correction": 0.8, "n": 24, "fitted_on": "another run"
+    }  # fmt: skip
+    assert model_form.correction("barrier_force_peak_N", "compartment")["fitted_on"] == "test rows"
+
+
+def test_withheld_band_widens_by_its_allowance(table):
+    from bayescrash.propagation.withheld import VelocityBand, bundled_allowance
+
+    model_form._table()["corrections"]["withheld.velocity_mps"] = {
+        "compartment": {"correction": 0.5, "n": 24, "times_s": [0.0, 0.1],
+                        "allowance_mps": [0.0, 1.0]}
+    }  # fmt: skip
+    t = np.array([0.0, 0.05, 0.1, 0.2])
+    # interpolated in time, its end value beyond the fitted window
+    np.testing.assert_allclose(bundled_allowance("compartment", t), [0.0, 0.5, 1.0, 1.0])
+    np.testing.assert_array_equal(bundled_allowance("engine", t), 0.0)  # none fitted
+    band = VelocityBand(t, np.array([0.0, 1.2, -0.4, 0.9]), np.zeros(4), np.ones(4), 0.5)
+    # inside [0, 1]: 0.0 and 0.9; inside [-0.5, 1.5]: all four
+    assert band.coverage_posterior == 0.5 and band.coverage == 1.0
+    assert band.mean_width == pytest.approx(2.0)
+    d = band.as_dict()
+    assert (d["mean_width_posterior_mps"], d["allowance_mean_mps"], d["n"]) == (1.0, 0.5, 4)
