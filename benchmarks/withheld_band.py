@@ -177,6 +177,10 @@ def cmd_score(args) -> int:
             "mean_width_mps": float(np.mean(width)),
             "mean_width_with_allowance_mps": float(np.mean(width) + 2 * q.mean()),
         }
+    table["generated_by"] = (
+        f"python benchmarks/withheld_band.py score {' '.join(str(f) for f in args.files)}, "
+        f"{datetime.date.today().isoformat()}"
+    )
     print(json.dumps(table, indent=1))
     if args.json:
         args.json.write_text(json.dumps(table, indent=1) + "\n")
