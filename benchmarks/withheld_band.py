@@ -124,7 +124,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_fit(args) -> int:
-    from bayescrash.propagation.model_form import MODEL_FORM_FILE, TARGET_COVERAGE
+    from bayescrash.propagation.model_form import MODEL_FORM_FILE, conformal_correction
     from bayescrash.propagation.withheld import ALLOWANCE_QUANTITY
 
     by = load(args.files)
@@ -134,11 +134,14 @@ def cmd_fit(args) -> int:
         if not rows:
             continue
         # one split-conformal correction per sample time, over the cars
-        per_car = np.array([scores([r]) for r in rows])  # (n_cars, n_times)
-        k = int(np.ceil((len(rows) + 1) * TARGET_COVERAGE))
-        if k > len(rows):
+        lo, hi, y = (np.array([r[k] for r in rows]) for k in ("q05", "q95", "recorded"))
+        q = np.array(
+            [conformal_correction(lo[:, j], hi[:, j], y[:, j]) for j in range(y.shape[1])]
+        )
+        if not np.all(np.isfinite(q)):
             raise SystemExit(f"{configuration}: {len(rows)} cars are too few for 90%")
-        q = np.maximum(np.sort(per_car, axis=0)[k - 1], 0.0)
+        q = np.maximum(q, 0.0)
+        per_car = np.maximum(lo - y, y - hi)
         entries[configuration] = {
             "correction": float(q.mean()),
             "n": len(rows),
