@@ -117,7 +117,7 @@ def withheld_velocity_band(
     window: tuple[float, float] = (0.0, 0.1),
     config: LikelihoodConfig | None = None,
     n_draws: int = 200,
-    allowance_mps: float | None = None,
+    allowance_mps: float | np.ndarray | None = None,
 ) -> VelocityBand:
     """90% velocity band of ``observation`` predicted from posterior draws.
 
@@ -139,7 +139,8 @@ def withheld_velocity_band(
     allowance_mps : float or ndarray of shape (m,), optional
         Widening of the band on each side (m/s); default the bundled allowance of a
         band predicted from the other accelerometer (:func:`bundled_allowance` of
-        ``"compartment"`` when the withheld channel is on m1, else ``"engine"``).
+        ``"compartment"`` when the withheld channel is on m1, ``"engine"`` when on m2;
+        none for a withheld barrier force).
 
     Returns
     -------
@@ -164,7 +165,8 @@ def withheld_velocity_band(
     q05, q95 = np.quantile(reps, [0.05, 0.95], axis=0)
     times = ch.velocity.times
     if allowance_mps is None:
-        fitted = "compartment" if obs.mass == "m1" else "engine"
+        # fitted on the other accelerometer; none is fitted for a withheld barrier
+        fitted = {"m1": "compartment", "m2": "engine"}.get(obs.mass, "")
         allowance = bundled_allowance(fitted, times)
     else:
         allowance = np.broadcast_to(np.asarray(allowance_mps, dtype=float), times.shape)
