@@ -1,6 +1,6 @@
 """Benchmark: diagnosis wall time, one recording or the median over a set.
 
-Runs ``diagnose_recording`` (baseline + seven candidates + greedy second step + the
+Runs ``diagnose_recording`` (baseline + every candidate form + greedy second step + the
 final model's longer run) on each recording in turn, in one process, and prints the
 wall time of each stage, then the median over the recordings against the targets:
 under 3 minutes per diagnosis (issue 11) and a median under 30 s on the
@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 from results_io import write_result
 
+from bayescrash.model.physics import candidate_names
 from bayescrash.signal.grid import TimeGrid
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -133,8 +134,8 @@ def main() -> None:
     names = ", ".join(sorted({_relative(p) for p in args.paths}))
     write_result(
         "diagnosis",
-        f"`bench_diagnosis.py`: median of {len(runs)} diagnoses ({names}; baseline + 7 "
-        "candidates + greedy step + final run)",
+        f"`bench_diagnosis.py`: median of {len(runs)} diagnoses ({names}; baseline + "
+        f"{len(candidate_names())} candidate forms + greedy step + final run)",
         f"{median:.0f} s",
         reference=f"300 solve_ivp RK45 solutions of the paper's model: {ref:.2f} s",
         ratio=f"{median / ref:.1f} x the reference",

@@ -135,9 +135,7 @@ def cmd_fit(args) -> int:
             continue
         # one split-conformal correction per sample time, over the cars
         lo, hi, y = (np.array([r[k] for r in rows]) for k in ("q05", "q95", "recorded"))
-        q = np.array(
-            [conformal_correction(lo[:, j], hi[:, j], y[:, j]) for j in range(y.shape[1])]
-        )
+        q = np.array([conformal_correction(lo[:, j], hi[:, j], y[:, j]) for j in range(y.shape[1])])
         if not np.all(np.isfinite(q)):
             raise SystemExit(f"{configuration}: {len(rows)} cars are too few for 90%")
         q = np.maximum(q, 0.0)
