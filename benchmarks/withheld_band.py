@@ -95,16 +95,6 @@ def load(paths: list[Path]) -> dict[str, list[dict]]:
     return out
 
 
-def scores(rows: list[dict]) -> np.ndarray:
-    """How far each recorded sample lies outside its band (negative inside), pooled."""
-    return np.concatenate(
-        [
-            np.maximum(np.subtract(r["q05"], r["recorded"]), np.subtract(r["recorded"], r["q95"]))
-            for r in rows
-        ]
-    )
-
-
 def cmd_run(args) -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     done = set()
@@ -157,7 +147,7 @@ def cmd_fit(args) -> int:
 
 
 def cmd_score(args) -> int:
-    from bayescrash.propagation.withheld import bundled_allowance
+    from bayescrash.propagation.withheld import VelocityBand, bundled_allowance
 
     by = load(args.files)
     table = {}
@@ -165,9 +155,12 @@ def cmd_score(args) -> int:
         if not rows:
             continue
         q = bundled_allowance(direction, np.asarray(rows[0]["times"]))
-        inside = [np.mean(scores([r]) <= 0) for r in rows]
-        inside_q = [np.mean(scores([r]) <= q) for r in rows]
-        width = [np.mean(np.subtract(r["q95"], r["q05"])) for r in rows]
+        bands = [
+            VelocityBand(*(np.asarray(r[k]) for k in ("times", "recorded", "q05", "q95")), q)
+            for r in rows
+        ]
+        inside = [b.coverage_posterior for b in bands]
+        inside_q = [b.coverage for b in bands]
         table[direction] = {
             "n_cars": len(rows),
             "allowance_mean_mps": float(q.mean()),
@@ -175,8 +168,8 @@ def cmd_score(args) -> int:
             "inside_band_with_allowance": float(np.mean(inside_q)),
             "cars_with_80pct_inside": int(np.sum(np.asarray(inside) >= 0.8)),
             "cars_with_80pct_inside_with_allowance": int(np.sum(np.asarray(inside_q) >= 0.8)),
-            "mean_width_mps": float(np.mean(width)),
-            "mean_width_with_allowance_mps": float(np.mean(width) + 2 * q.mean()),
+            "mean_width_mps": float(np.mean([np.mean(b.q95 - b.q05) for b in bands])),
+            "mean_width_with_allowance_mps": float(np.mean([b.mean_width for b in bands])),
         }
     table["generated_by"] = (
         f"python benchmarks/withheld_band.py score {' '.join(str(f) for f in args.files)}, "
