@@ -44,6 +44,7 @@ from bayescrash.propagation.sensor import (
     sensor_occupant_loads,
 )
 from bayescrash.recordings import Recording
+from bayescrash.recordings.plausibility import setup_record
 from bayescrash.signal import cfc_filter
 from bayescrash.signal.grid import TimeGrid
 
@@ -161,6 +162,7 @@ class Diagnosis:
             "recording": {
                 "source": self.recording.metadata.source,
                 "title": self.recording.metadata.title,
+                "setup": setup_record(self.recording.metadata),
             },
             "wall_s": self.wall_s,
         }

@@ -26,6 +26,7 @@ import numpy as np
 from bayescrash.errors import BayescrashInputError
 from bayescrash.fleet.cache import atomic_write, atomic_write_json, write_done
 from bayescrash.jsonutil import to_jsonable
+from bayescrash.recordings.plausibility import setup_record
 
 #: The tasks a fleet can run.
 TASKS = ("calibrate", "diagnose")
@@ -144,6 +145,9 @@ def _recording_columns(rec, channel_id: str | None) -> dict:
         "test_mass_kg": float(meta.test_mass_kg),
         "impact_speed_mps": float(meta.impact_speed_mps),
     }
+    setup = setup_record(meta)
+    row["test_configuration"] = (setup or {}).get("configuration") or ""
+    row["setup_findings"] = " | ".join(setup["findings"]) if setup else ""
     cid = channel_id if channel_id is not None else rec.default_channel_id()
     ch = rec.channel(cid)
     row["pulse_channel"] = str(cid)

@@ -48,6 +48,7 @@ from bayescrash.inference.sampler import (
 from bayescrash.jsonutil import to_jsonable
 from bayescrash.model.paper import PAPER_REGRESSION
 from bayescrash.recordings import Recording
+from bayescrash.recordings.plausibility import setup_record
 
 #: Sampler caps of ``quick=True`` (smoke runs; may well not converge).
 QUICK_SETTINGS = SamplerSettings(min_steps=300, chunk=200, max_steps=1500, max_wall_s=30.0)
@@ -282,6 +283,7 @@ def calibrate(
         idata = to_inference_data(chain, space, lik, rng, attrs)
         wall = time.perf_counter() - t_start
         extra = {"seed": seed, "recording": source, "title": rec.metadata.title}
+        extra["setup"] = setup_record(rec.metadata)
         parts = dict(likelihood=lik, space=space, report=report, idata=idata, lsq=lsq)
         parts.update(chain=chain, wall_s=wall, extra=extra)
         return CalibrationResult(idata, _summary(parts), lsq, report, lik, space, chain)

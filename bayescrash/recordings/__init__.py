@@ -37,6 +37,7 @@ from bayescrash.recordings.recording import (
     Channel,
     ChannelKey,
     ChannelListing,
+    ImpactSetup,
     Recording,
     RecordingMetadata,
 )
@@ -50,6 +51,7 @@ __all__ = [
     "Channel",
     "ChannelKey",
     "ChannelListing",
+    "ImpactSetup",
     "Recording",
     "RecordingMetadata",
     "RecordingReader",

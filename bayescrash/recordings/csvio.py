@@ -93,6 +93,7 @@ def _metadata(side: dict[str, Any], where: str, csv_path: Path) -> RecordingMeta
         sensor_mass=val.normalize_sensor_mass(side.get("sensor_mass", "m2"), where),
         filter=val.normalize_filter(side.get("filter", "none"), where),
         source=str(side.get("source", csv_path)),
+        setup=val.impact_setup(side["setup"], where) if "setup" in side else None,
     )
     val.validate_metadata(meta, where)
     return meta
@@ -458,6 +459,7 @@ def _sidecar(recording: Recording, t0: float, dt: float) -> dict[str, Any]:
         "test_number": meta.test_number,
         "vehicle": meta.vehicle,
         "curb_mass_kg": meta.curb_mass_kg,
+        "setup": None if meta.setup is None else meta.setup.as_dict(),
         "time": {"t0_s": t0, "dt_s": dt},
         "channels": {
             c.id: {k: getattr(c, k) for k in (*_CHANNEL_KEYS, "valid_until_s", "primary")}

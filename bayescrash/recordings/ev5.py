@@ -33,6 +33,7 @@ from bayescrash.recordings.recording import (
     Channel,
     ChannelKey,
     ChannelListing,
+    ImpactSetup,
     Recording,
     RecordingMetadata,
     key_list,
@@ -41,8 +42,10 @@ from bayescrash.recordings.recording import (
 from bayescrash.units import kmh_to_mps
 
 TEST_TITLE, TEST_CLSSPD = 1, 14
+TEST_TSTTYP, TEST_TSTCFN, TEST_IMPANG, TEST_OFFSET = 7, 8, 15, 16
 VEH_NO, VEH_MAKE, VEH_MODEL, VEH_YEAR = 0, 1, 2, 3
-VEH_VEHTWT, VEH_CURBWT, VEH_VEHSPD = 10, 11, 41
+VEH_VEHTWT, VEH_CURBWT, VEH_VEHSPD, VEH_PDOF = 10, 11, 41, 43
+BAR_BARRIG, BAR_BARSHP = 0, 1
 VEH_DPD = range(47, 53)
 INS_MIN_FIELDS = 20
 #: File times must match the header grid within max(1e-9 s, this fraction of DELT).
@@ -177,6 +180,33 @@ def _vehicle_name(vehicle: list[str], title: str) -> str:
     return title.split(" - ", 1)[-1].strip()
 
 
+def _code(fields: list[str], index: int) -> str | None:
+    """Field ``index`` as an upper-case code, None when absent or blank."""
+    text = fields[index].strip().upper() if len(fields) > index else ""
+    return text or None
+
+
+def _setup(cards: dict[str, list[list[str]]], test: list[str], vehicle: list[str]) -> ImpactSetup:
+    """The TEST, BARRIER and VEHICLE cards' account of how the test was run."""
+    barrier = (cards.get("BARRIER") or [[]])[0]
+    others = [
+        speed
+        for v in cards.get("VEHICLE", [])
+        if v is not vehicle and (speed := _float(v, VEH_VEHSPD)) is not None
+    ]
+    return ImpactSetup(
+        configuration=_code(test, TEST_TSTCFN),
+        test_type=_code(test, TEST_TSTTYP),
+        impact_angle_deg=_float(test, TEST_IMPANG),
+        offset_mm=_float(test, TEST_OFFSET),
+        barrier_rigidity=_code(barrier, BAR_BARRIG),
+        barrier_shape=_code(barrier, BAR_BARSHP),
+        barrier_description=barrier[-1].strip() if len(barrier) > BAR_BARSHP + 1 else "",
+        pdof_deg=_float(vehicle, VEH_PDOF),
+        other_vehicle_speeds_kmh=tuple(others),
+    )
+
+
 def _metadata(
     cards: dict[str, list[list[str]]], test_number: str | None, where: str, source: str
 ) -> RecordingMetadata:
@@ -202,6 +232,7 @@ def _metadata(
         impact_speed_mps=speed_mps,
         static_crush_mm=np.array(crush),
         source=source,
+        setup=_setup(cards, test, vehicle),
     )
     val.validate_metadata(meta, where)
     return meta

@@ -231,6 +231,7 @@ def _metadata(header: _Header, where: str, source: str) -> RecordingMetadata:
         sensor_mass=val.normalize_sensor_mass(extras.get("sensor_mass", "m2"), where),
         filter=val.normalize_filter(extras.get("filter", "none"), where),
         source=source,
+        setup=val.impact_setup(extras["setup"], where) if "setup" in extras else None,
     )
     val.validate_metadata(meta, where)
     return meta

@@ -111,6 +111,7 @@ def _mme_text(recording: Recording, test: str) -> str:
         if isinstance(meta.sensor_mass, Mapping)
         else meta.sensor_mass,
         "filter": meta.filter,
+        "setup": None if meta.setup is None else meta.setup.as_dict(),
     }
     lines += [_extra(k, v) for k, v in extras.items() if v is not None]
     return "\n".join(lines) + "\n"

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bayescrash.errors import PlausibilityError, PlausibilityWarning
-from bayescrash.recordings.recording import Channel, Recording, RecordingMetadata
+from bayescrash.recordings.recording import Channel, ImpactSetup, Recording, RecordingMetadata
 from bayescrash.units import G0
 
 #: Accepted range of the velocity change over the impact speed.
@@ -27,6 +27,20 @@ MASS_RANGE_KG = (50.0, 60_000.0)
 MIN_SPEED_MPS = 1.0
 CRUSH_RANGE_MM = (0.0, 2_500.0)
 CLIP_MIN_S, CLIP_MIN_SAMPLES = 1e-3, 8
+#: Test configurations (EV5 TSTCFN) the models describe: a vehicle driven into a barrier.
+BARRIER_CONFIGURATIONS = frozenset({"VTB"})
+#: Readable names of the configuration codes a finding may quote.
+CONFIGURATION_LABELS = {
+    "VTB": "vehicle into barrier",
+    "VTV": "vehicle into vehicle",
+    "ITV": "impactor into vehicle",
+}
+#: Barrier shapes (EV5 BARSHP) that are not a wall wider than the car.
+POLE_SHAPES = frozenset({"POL"})
+#: Largest impact angle or principal direction of force (degrees from head on) and
+#: lateral offset (mm, about 5 % of a car's width) read as a head-on, centred impact.
+ANGLE_TOL_DEG = 5.0
+OFFSET_TOL_MM = 100.0
 
 
 @dataclass(frozen=True)
@@ -172,6 +186,81 @@ def check_metadata(meta: RecordingMetadata, where: str) -> list[Finding]:
     return out
 
 
+def _off_axis_deg(angle: float) -> float:
+    """Distance of ``angle`` (degrees) from 0, modulo a full turn."""
+    a = angle % 360.0
+    return min(a, 360.0 - a)
+
+
+def check_setup(setup: ImpactSetup | None, where: str) -> list[Finding]:
+    """A header that describes anything but a head-on, full-width rigid-wall impact.
+
+    The paper's model and every extension are a car against a rigid flat wall; a
+    vehicle-to-vehicle, moving-barrier, pole, oblique or offset test, or a deformable
+    barrier, puts physics in the recording that no candidate names
+    (docs/reliability.md#the-test-setup). A field the header leaves blank is not judged.
+    """
+    if setup is None:
+        return []
+    out = []
+    code = setup.configuration
+    if code and code not in BARRIER_CONFIGURATIONS and code not in ("UNK", "NA", "OTH"):
+        label = CONFIGURATION_LABELS.get(code)
+        named = f"{code} ({label})" if label else code
+        out.append(
+            Finding(
+                "setup",
+                f"{where}: test configuration {named} is not a vehicle driven into a "
+                "barrier; the models describe a car against a rigid wall",
+            )
+        )
+    if setup.barrier_rigidity == "D":
+        out.append(
+            Finding(
+                "setup",
+                f"{where}: the barrier is deformable (BARRIG D"
+                f"{', ' + setup.barrier_description if setup.barrier_description else ''}); "
+                "the models take the wall as rigid, so the barrier's own crush and force "
+                "law are folded into the car's",
+            )
+        )
+    if setup.barrier_shape in POLE_SHAPES:
+        out.append(
+            Finding(
+                "setup",
+                f"{where}: the barrier is a pole (BARSHP {setup.barrier_shape}); the models "
+                "describe a full-width wall",
+            )
+        )
+    for name, angle in (("impact angle", setup.impact_angle_deg), ("PDOF", setup.pdof_deg)):
+        if angle is not None and _off_axis_deg(angle) > ANGLE_TOL_DEG:
+            out.append(
+                Finding(
+                    "setup",
+                    f"{where}: {name} {angle:g} deg is not head on (more than "
+                    f"{ANGLE_TOL_DEG:g} deg from 0); the models are one-dimensional along x",
+                )
+            )
+    if setup.offset_mm is not None and abs(setup.offset_mm) > OFFSET_TOL_MM:
+        out.append(
+            Finding(
+                "setup",
+                f"{where}: impact offset {setup.offset_mm:g} mm (over {OFFSET_TOL_MM:g} mm): "
+                "part of the front may miss the wall, which the full-width models do not describe",
+            )
+        )
+    if setup.other_vehicle_speeds_kmh:
+        speeds = ", ".join(f"{v:g}" for v in setup.other_vehicle_speeds_kmh)
+        out.append(
+            Finding(
+                "setup",
+                f"{where}: the header lists another vehicle (speed {speeds} km/h); "
+                "the models have one car and a fixed wall",
+            )
+        )
+    return out
+
+
 def _checked(chan: Channel) -> bool:
     axis = (chan.axis or "").strip().upper()
     return chan.quantity == "acceleration" and (not axis or axis.startswith("X"))
@@ -183,11 +272,11 @@ def findings(
     """Every finding of every check on ``recording`` (its X-axis acceleration channels).
 
     ``channels`` limits the channel checks (default: every channel); ``metadata=False``
-    leaves out the checks of mass, speed and crush.
+    leaves out the checks of mass, speed, crush and the test setup.
     """
     meta = recording.metadata
     where = str(meta.source or meta.title or "recording")
-    out = check_metadata(meta, where) if metadata else []
+    out = check_metadata(meta, where) + check_setup(meta.setup, where) if metadata else []
     ids = list(recording.channels) if channels is None else list(channels)
     for cid in ids:
         chan = recording.channels.get(cid)
@@ -245,3 +334,14 @@ def check_once(recording: Recording, channels: Iterable[str] | None = None) -> l
         weakref.finalize(recording, _CHECKED.pop, id(recording), None)
     done.update(todo)
     return found
+
+
+def setup_record(meta: RecordingMetadata) -> dict | None:
+    """``meta.setup`` for the JSON outputs, with ``findings``: its :func:`check_setup` messages.
+
+    None when the recording's format states no setup (CSV, ISO-MME).
+    """
+    if meta.setup is None:
+        return None
+    where = str(meta.source or meta.title or "recording")
+    return {**meta.setup.as_dict(), "findings": [f.message for f in check_setup(meta.setup, where)]}

@@ -198,6 +198,54 @@ class ChannelListing:
     status: str = ""
 
 
+@dataclass(frozen=True)
+class ImpactSetup:
+    """How the test was run, as the recording's header states it (None: not stated).
+
+    The package's models are a car against a rigid, flat wall, full width and head on;
+    :func:`bayescrash.recordings.plausibility.check_setup` warns when a header says
+    otherwise (docs/reliability.md#the-test-setup).
+
+    Parameters
+    ----------
+    configuration : str or None
+        Test configuration code (EV5 TEST TSTCFN: ``"VTB"`` vehicle into barrier,
+        ``"VTV"`` vehicle into vehicle, ``"ITV"`` impactor into vehicle).
+    test_type : str or None
+        Test type code (EV5 TEST TSTTYP: ``"NCA"`` NCAP, ``"COM"`` compliance...).
+    impact_angle_deg : float or None
+        Impact angle (EV5 TEST IMPANG, degrees; 0 head on).
+    offset_mm : float or None
+        Lateral offset of the impact (EV5 TEST OFFSET, mm; 0 centred).
+    barrier_rigidity : str or None
+        EV5 BARRIER BARRIG: ``"R"`` rigid, ``"D"`` deformable.
+    barrier_shape : str or None
+        EV5 BARRIER BARSHP (``"FLB"`` flat, ``"LCB"`` load-cell wall, ``"POL"`` pole...).
+    barrier_description : str
+        The barrier card's free text (``"ADVANCED RESEARCH LOAD CELL BARRIER"``).
+    pdof_deg : float or None
+        Principal direction of force on the vehicle (EV5 VEHICLE PDOF, degrees; 0 frontal).
+    other_vehicle_speeds_kmh : tuple of float
+        Speeds of any other vehicle the header lists (EV5 VEHICLE cards 2...), km/h.
+    """
+
+    configuration: str | None = None
+    test_type: str | None = None
+    impact_angle_deg: float | None = None
+    offset_mm: float | None = None
+    barrier_rigidity: str | None = None
+    barrier_shape: str | None = None
+    barrier_description: str = ""
+    pdof_deg: float | None = None
+    other_vehicle_speeds_kmh: tuple[float, ...] = ()
+
+    def as_dict(self) -> dict:
+        """JSON-ready copy (the speeds as a list)."""
+        out = dataclasses.asdict(self)
+        out["other_vehicle_speeds_kmh"] = list(self.other_vehicle_speeds_kmh)
+        return out
+
+
 @dataclass(frozen=True, eq=False)
 class RecordingMetadata:
     """Test-level metadata, SI units.
@@ -227,6 +275,8 @@ class RecordingMetadata:
         Filter already applied to the data: ``"none"`` or ``"CFC60"``... ``"CFC1000"``.
     source : str
         Where the recording came from (path or free text).
+    setup : ImpactSetup or None
+        How the test was run, when the header says (EV5); None when it does not.
     """
 
     _: KW_ONLY
@@ -242,6 +292,7 @@ class RecordingMetadata:
     sensor_mass: str | Mapping[str, str] = "m2"
     filter: str = "none"
     source: str = ""
+    setup: ImpactSetup | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "static_crush_mm", _frozen_array(self.static_crush_mm))

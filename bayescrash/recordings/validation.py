@@ -22,7 +22,12 @@ from bayescrash.errors import (
     TimeAxisError,
     UnknownUnitsError,
 )
-from bayescrash.recordings.recording import FILTERS, SENSOR_MASSES, RecordingMetadata
+from bayescrash.recordings.recording import (
+    FILTERS,
+    SENSOR_MASSES,
+    ImpactSetup,
+    RecordingMetadata,
+)
 from bayescrash.units import G0
 
 MIN_SAMPLES = 10
@@ -345,6 +350,46 @@ def _one_mass(value: object, key: str, where: str) -> str:
     if isinstance(value, str) and value.strip().lower() in SENSOR_MASSES:
         return value.strip().lower()
     raise InvalidMetadataError(f"{where}: {key} = {quote(value)} must be 'm1' or 'm2'")
+
+
+_SETUP_CODES = ("configuration", "test_type", "barrier_rigidity", "barrier_shape")
+_SETUP_NUMBERS = ("impact_angle_deg", "offset_mm", "pdof_deg")
+
+
+def impact_setup(value: object, where: str) -> ImpactSetup:
+    """A sidecar's ``setup`` object as :class:`ImpactSetup` (keys as its fields).
+
+    ``findings`` (what the JSON outputs add beside the fields) is ignored, so a setup
+    copied from a ``diagnosis.json`` reads back; any other unknown key is an error.
+    """
+    if not isinstance(value, Mapping):
+        raise InvalidMetadataError(f"{where}: setup must be a JSON object, got {quote(value)}")
+    fields = (*_SETUP_CODES, *_SETUP_NUMBERS, "barrier_description", "other_vehicle_speeds_kmh")
+    unknown = sorted(set(value) - set(fields) - {"findings"})
+    if unknown:
+        raise InvalidMetadataError(
+            f"{where}: setup has unknown key(s) {', '.join(unknown)}; known: {', '.join(fields)}"
+        )
+    kw: dict = {}
+    for key in _SETUP_CODES:
+        if value.get(key) is not None:
+            if not isinstance(value[key], str):
+                raise InvalidMetadataError(
+                    f"{where}: setup.{key} must be a text code, got {quote(value[key])}"
+                )
+            kw[key] = value[key].strip().upper() or None
+    for key in _SETUP_NUMBERS:
+        if value.get(key) is not None:
+            kw[key] = number(value[key], f"setup.{key}", where)
+    if value.get("barrier_description") is not None:
+        kw["barrier_description"] = str(value["barrier_description"])
+    speeds = value.get("other_vehicle_speeds_kmh") or []
+    if not isinstance(speeds, list):
+        speeds = [speeds]
+    kw["other_vehicle_speeds_kmh"] = tuple(
+        number(v, "setup.other_vehicle_speeds_kmh", where) for v in speeds
+    )
+    return ImpactSetup(**kw)
 
 
 def validate_metadata(meta: RecordingMetadata, where: str) -> None:

@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from bayescrash.inference.convergence import az
-from bayescrash.report.html import Document, write_document
+from bayescrash.report.html import Document, setup_warning, write_document
 
 
 def _axes(ax, figsize=(7.0, 4.0)):
@@ -187,6 +187,8 @@ def build_document(result, figures: dict[str, Path], quick: bool = False) -> Doc
     s = result.summary
     doc = Document(f"Calibration: {s['title'] or s['recording']}")
     doc.add("p", answer(s, quick))
+    if warning := setup_warning(s.get("setup")):
+        doc.add("warn", warning)
     if not s["converged"]:
         doc.add("warn", result.convergence.message() + " The posterior is NOT reliable.")
     if quick:

@@ -15,7 +15,7 @@ from bayescrash.inference.convergence import RULE
 from bayescrash.model.physics import mechanism_label
 from bayescrash.propagation.sensor import OCCUPANT_LOADS, SENSOR_METRICS
 from bayescrash.report.calibration import RATING_KEYS
-from bayescrash.report.html import Document, write_document
+from bayescrash.report.html import Document, setup_warning, write_document
 from bayescrash.signal.kinematics import integrate_displacement, integrate_velocity
 
 #: Colours of the linear (paper) model and the diagnosed model.
@@ -228,6 +228,8 @@ def write_report(diagnosis, summary: dict, out_dir: Path) -> dict[str, Path]:
         "Fit before and after",
     )
     doc.add("note", summary["explanation"])
+    if warning := setup_warning(summary["recording"].get("setup")):
+        doc.add("warn", warning)
     if not summary["converged"]:
         doc.add(
             "warn",

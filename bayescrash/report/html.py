@@ -148,3 +148,14 @@ def write_document(doc: Document, out_dir: Path) -> dict[str, Path]:
     paths["html"].write_text(render_html(doc), encoding="utf-8")
     paths["markdown"].write_text(render_markdown(doc, out_dir), encoding="utf-8")
     return paths
+
+
+def setup_warning(setup: dict | None) -> str | None:
+    """The report's warning for a test setup the models do not describe, or None."""
+    if not setup or not setup["findings"]:
+        return None
+    return (
+        "The recording's header describes a test the models are not built for: "
+        + "; ".join(f.split(": ", 1)[-1] for f in setup["findings"])
+        + ". Read every figure below with that in mind."
+    )
