@@ -223,6 +223,16 @@ def _metadata(
         raise InvalidMetadataError(f"{where}: VEHICLE card has no test weight VEHTWT")
     curb = _float(vehicle, VEH_CURBWT)
     crush = [c for c in (_float(vehicle, i) for i in VEH_DPD) if c is not None]
+    if crush and not any(crush):
+        # EV5 writes 0 in the DPD fields of a test whose crush was not measured; a 0 mm
+        # profile taken as evidence would force an elastic fit (reliability.md)
+        val.warn_quality(
+            f"{where}: VEHICLE DPD1..DPD{len(crush)} are all 0 mm, read as not measured; "
+            "no static crush is used (give a measured profile in a CSV sidecar's "
+            "static_crush_mm if the car really kept none)",
+            stacklevel=4,
+        )
+        crush = []
     meta = RecordingMetadata(
         test_number=test_number,
         title=title,

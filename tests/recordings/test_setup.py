@@ -29,7 +29,7 @@ def _load(path: Path):
 def _edited_copy(v10146_path: Path, tmp_path: Path, edit) -> Path:
     """v10146's header with ``edit(lines)`` applied, and its channel 093 beside it."""
     out = tmp_path / "v10146"
-    out.mkdir()
+    out.mkdir(parents=True)
     lines = (v10146_path / "v10146.EV5").read_text().splitlines()
     edit(lines)
     (out / "v10146.EV5").write_text("\n".join(lines) + "\n")
@@ -151,3 +151,21 @@ def test_a_csv_sidecar_may_state_the_setup_and_round_trips_it(v10146_path, tmp_p
     side.write_text(text.replace('"offset_mm": 0.0', '"offset_mm": "wide"'))
     with pytest.raises(InvalidMetadataError, match=r"setup\.offset_mm must be a number"):
         load_recording(csv)
+
+
+def test_an_all_zero_crush_profile_is_read_as_not_measured(v10146_path, tmp_path):
+    from bayescrash.errors import DataQualityWarning
+
+    def zero_dpd(lines: list[str]) -> None:
+        for index in range(47, 53):  # DPD1..DPD6, 0-based positions
+            _set_field(lines, "VEHICLE", index, "0")
+
+    path = _edited_copy(v10146_path, tmp_path, zero_dpd)
+    with pytest.warns(DataQualityWarning, match=r"DPD1\.\.DPD6 are all 0 mm, read as not measured"):
+        rec = load_recording(path, channels=["93"])
+    assert rec.metadata.static_crush_mm.size == 0
+    # one zero among measured points is a measurement (an unbent corner) and is kept
+    path = _edited_copy(
+        v10146_path, tmp_path / "one", lambda lines: _set_field(lines, "VEHICLE", 47, "0")
+    )
+    assert list(_load(path).metadata.static_crush_mm) == [0, 466, 511, 518, 489, 370]
