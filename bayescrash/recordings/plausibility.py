@@ -29,6 +29,8 @@ CRUSH_RANGE_MM = (0.0, 2_500.0)
 CLIP_MIN_S, CLIP_MIN_SAMPLES = 1e-3, 8
 #: Test configurations (EV5 TSTCFN) the models describe: a vehicle driven into a barrier.
 BARRIER_CONFIGURATIONS = frozenset({"VTB"})
+#: Configuration codes that state nothing (unknown, not applicable, other): not judged.
+UNSTATED_CODES = frozenset({"UNK", "NA", "OTH"})
 #: Readable names of the configuration codes a finding may quote.
 CONFIGURATION_LABELS = {
     "VTB": "vehicle into barrier",
@@ -204,7 +206,7 @@ def check_setup(setup: ImpactSetup | None, where: str) -> list[Finding]:
         return []
     out = []
     code = setup.configuration
-    if code and code not in BARRIER_CONFIGURATIONS and code not in ("UNK", "NA", "OTH"):
+    if code and code not in BARRIER_CONFIGURATIONS | UNSTATED_CODES:
         label = CONFIGURATION_LABELS.get(code)
         named = f"{code} ({label})" if label else code
         out.append(
@@ -339,7 +341,7 @@ def check_once(recording: Recording, channels: Iterable[str] | None = None) -> l
 def setup_record(meta: RecordingMetadata) -> dict | None:
     """``meta.setup`` for the JSON outputs, with ``findings``: its :func:`check_setup` messages.
 
-    None when the recording's format states no setup (CSV, ISO-MME).
+    None when the recording states none (a CSV or ISO-MME recording without a ``setup``).
     """
     if meta.setup is None:
         return None
