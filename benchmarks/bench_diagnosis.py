@@ -1,6 +1,6 @@
 """Benchmark: diagnosis wall time, one recording or the median over a set.
 
-Runs ``diagnose_recording`` (baseline + every candidate form + greedy second step + the
+Runs ``diagnose_recording`` (baseline + every candidate form + every pair of mechanisms + the
 final model's longer run) on each recording in turn, in one process, and prints the
 wall time of each stage, then the median over the recordings against the targets:
 under 3 minutes per diagnosis (issue 11) and a median under 30 s on the
@@ -135,7 +135,7 @@ def main() -> None:
     write_result(
         "diagnosis",
         f"`bench_diagnosis.py`: median of {len(runs)} diagnoses ({names}; baseline + "
-        f"{len(candidate_names())} candidate forms + greedy step + final run)",
+        f"{len(candidate_names())} candidate forms + pairs + final run)",
         f"{median:.0f} s",
         reference=f"300 solve_ivp RK45 solutions of the paper's model: {ref:.2f} s",
         ratio=f"{median / ref:.1f} x the reference",

@@ -7,6 +7,10 @@ mode, in log posterior and in Laplace log evidence over the linear model. It the
 the truth files and prints, for each threshold on the Laplace log Bayes factor, the
 verdicts the rule "best candidate if its gain exceeds the threshold, else none" gives:
 top-1 accuracy on the single-mechanism cases and false alarms on the no-mechanism ones.
+Last, what the diagnosis itself names at its bar, after its first step alone and with
+its pair step (every pair of mechanisms weighed against the best single; ``--no-pairs``
+skips it): top-1, false alarms, and both or at least one of two on the two-mechanism
+cases.
 
 Development sets (not committed; see docs/diagnosis.md#the-decision-rule)::
 
@@ -32,24 +36,27 @@ import numpy as np
 THRESHOLDS = (0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 7.5, 10.0)
 
 
-def screen_one(path: str, noise: str = "gp") -> dict:
+def screen_one(path: str, noise: str = "gp", pairs: bool = True) -> dict:
     """Modes and Laplace evidences of the linear model and every candidate on one recording.
 
+    The diagnosis' own selection (:func:`bayescrash.diagnosis.ranking.select_mechanisms`,
+    its set-up and seed 0): the first-step rows below are its screened candidates, and
+    ``selection`` is what it names at its bar with the pair step (``pairs``) and without.
     ``noise`` is the likelihood's noise model (the diagnosis default is ``"gp"``).
     """
+    from bayescrash.diagnosis.ranking import select_mechanisms
     from bayescrash.diagnosis.run import recording_fitter
     from bayescrash.inference.likelihood import LikelihoodConfig
     from bayescrash.model.physics import candidate_names, mechanism_of
 
     warnings.simplefilter("ignore")
     start = time.perf_counter()
-    # the diagnosis' own set-up and seed (0), so these are its first-step modes
     config = LikelihoodConfig(noise=noise)
     _, make_fit, _ = recording_fitter(path, None, None, config, np.random.default_rng(0))
-    base = make_fit((), None)
+    ranking = select_mechanisms(make_fit, candidate_names(), pairs=pairs)
+    base = ranking.baseline
     rows = []
-    for name in candidate_names():
-        fit = make_fit((name,), base)
+    for name, fit in ranking.screened.items():
         rows.append(
             {
                 "mechanism": mechanism_of(name),
@@ -61,10 +68,19 @@ def screen_one(path: str, noise: str = "gp") -> dict:
                 "n_floored": fit.evidence.n_floored,
             }
         )
+    first = ranking.comparisons[0]
     return {
         "name": Path(path).stem,
         "baseline_n_floored": base.evidence.n_floored,
         "candidates": rows,
+        "selection": {
+            "first_step": [mechanism_of(first["candidate"])] if first["accepted"] else [],
+            "with_pairs": [mechanism_of(e) for e in ranking.mechanisms],
+            "steps": [
+                {k: c[k] for k in ("step", "model", "against", "delta_log_evidence", "accepted")}
+                for c in ranking.comparisons
+            ],
+        },
         "wall_s": time.perf_counter() - start,
     }
 
@@ -103,6 +119,23 @@ def tabulate(rows: list[dict], key: str) -> list[dict]:
     return out
 
 
+def selection_scores(rows: list[dict], key: str) -> dict:
+    """The diagnosis' own verdicts at its bar: top-1, false alarms, both of two."""
+    named = [r["selection"][key] for r in rows]
+    single = [(r, n) for r, n in zip(rows, named, strict=True) if len(r["truth"]) == 1]
+    nones = [(r, n) for r, n in zip(rows, named, strict=True) if not r["truth"]]
+    doubles = [(r, n) for r, n in zip(rows, named, strict=True) if len(r["truth"]) == 2]
+    return {
+        "top1_single": sum(bool(n) and n[0] == r["truth"][0] for r, n in single),
+        "n_single": len(single),
+        "false_alarms": sum(bool(n) for _, n in nones),
+        "n_none": len(nones),
+        "both_of_two": sum(set(r["truth"]) <= set(n) for r, n in doubles),
+        "one_of_two": sum(bool(set(r["truth"]) & set(n)) for r, n in doubles),
+        "n_double": len(doubles),
+    }
+
+
 def generated_by(args: argparse.Namespace) -> str:
     """The command line and date that produced a results file."""
     sets = " ".join(str(d) for d in args.sets)
@@ -111,7 +144,7 @@ def generated_by(args: argparse.Namespace) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Screen every recording of the sets, then print the threshold table."""
+    """Screen every recording of the sets, then print the threshold and selection tables."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("sets", nargs="+", type=Path, help="development set folders")
     parser.add_argument("--jobs", type=int, default=2)
@@ -123,6 +156,11 @@ def main(argv: list[str] | None = None) -> int:
         default="gp",
         help="noise model of the likelihood: gp (the diagnosis default), ar1 or iid",
     )
+    parser.add_argument(
+        "--no-pairs",
+        action="store_true",
+        help="skip the pair step (faster; the 'with pairs' scores then equal the first step's)",
+    )
     args = parser.parse_args(argv)
     paths = [p for d in args.sets for p in sorted(d.glob("*.csv"))]
     paths = [p for p in paths if p.with_suffix(".truth.json").exists()]
@@ -130,7 +168,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("no recording with a NAME.truth.json in " + ", ".join(map(str, args.sets)))
     rows = []
     with ProcessPoolExecutor(args.jobs) as pool:
-        jobs = pool.map(screen_one, map(str, paths), [args.noise] * len(paths))
+        jobs = pool.map(
+            screen_one, map(str, paths), [args.noise] * len(paths), [not args.no_pairs] * len(paths)
+        )
         for k, row in enumerate(jobs, 1):
             print(f"[{k}/{len(paths)}] {row['name']} {row['wall_s']:.0f} s", file=sys.stderr)
             rows.append(row)
@@ -142,8 +182,20 @@ def main(argv: list[str] | None = None) -> int:
         tables[key] = {}
         for d in args.sets:
             tables[key][str(d)] = tabulate([r for r in rows if r["set"] == str(d)], key)
+    selection = {
+        str(d): {
+            key: selection_scores([r for r in rows if r["set"] == str(d)], key)
+            for key in ("first_step", "with_pairs")
+        }
+        for d in args.sets
+    }
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    result = {"generated_by": generated_by(args), "rows": rows, "tables": tables}
+    result = {
+        "generated_by": generated_by(args),
+        "rows": rows,
+        "tables": tables,
+        "selection": selection,
+    }
     args.out.write_text(json.dumps(result, indent=1))
     for key, by_set in tables.items():
         for d, table in by_set.items():
@@ -155,6 +207,14 @@ def main(argv: list[str] | None = None) -> int:
                     f"        {t['false_alarms']:3d}/{t['n_none']:<3d}"
                     f"      {t['one_of_two']:3d}/{t['n_double']}"
                 )
+    for d, by_key in selection.items():
+        print(f"\nthe diagnosis' selection at its bar on {d}")
+        for key, t in by_key.items():
+            print(
+                f"  {key:10s}  top-1 {t['top1_single']}/{t['n_single']}  false alarms "
+                f"{t['false_alarms']}/{t['n_none']}  both of two {t['both_of_two']}/"
+                f"{t['n_double']}  at least one {t['one_of_two']}/{t['n_double']}"
+            )
     return 0
 
 

@@ -28,7 +28,8 @@ def add_options(group) -> None:
     group.add_argument(
         "--first-step-only",
         action="store_true",
-        help="skip the greedy second step (implies --short-final; fastest)",
+        help="skip the second step, which weighs every pair of mechanisms "
+        "(implies --short-final; fastest)",
     )
     group.add_argument(
         "--channels",
@@ -76,7 +77,7 @@ def execute(args, parser=None) -> int:
         args.seed,
         args.jobs,
         args.limit,
-        greedy=not args.first_step_only,
+        pairs=not args.first_step_only,
         posterior=SCORING_SETTINGS if (args.first_step_only or args.short_final) else None,
         channels=args.channels,
     )

@@ -50,7 +50,7 @@ def mapped_channels(path: str | Path) -> list[str] | None:
 
 def _diagnose_one(args: tuple[str, int, bool, SamplerSettings | None, str]) -> dict:
     """Diagnose one recording (runs in a worker process); returns a flat result."""
-    path, seed, greedy, posterior, selection = args
+    path, seed, pairs, posterior, selection = args
     import warnings
 
     from bayescrash.diagnosis.run import diagnose_recording
@@ -61,7 +61,7 @@ def _diagnose_one(args: tuple[str, int, bool, SamplerSettings | None, str]) -> d
     try:
         channels = mapped_channels(path) if selection == "all" else None
         caps = {} if posterior is None else {"posterior": posterior}
-        result = diagnose_recording(path, channels=channels, seed=seed, greedy=greedy, **caps)
+        result = diagnose_recording(path, channels=channels, seed=seed, pairs=pairs, **caps)
     except Exception as exc:  # one failed recording is scored as a miss; the rest go on
         summary = {"verdict": "error", "mechanisms": [], "candidates": [],
                    "error": f"{type(exc).__name__}: {exc}"}  # fmt: skip
@@ -224,13 +224,13 @@ def run_concealed(
     seed: int,
     jobs: int,
     limit: int | None,
-    greedy: bool = True,
+    pairs: bool = True,
     posterior: SamplerSettings | None = None,
     channels: str = "all",
 ) -> dict:
     """Diagnose every scorable recording in ``data_dir``; write the scores into ``out_dir``.
 
-    ``greedy`` and ``posterior`` are passed to
+    ``pairs`` and ``posterior`` are passed to
     :func:`~bayescrash.diagnosis.run.diagnose_recording` (the second step; the caps of
     the reported model's run: None for the default long ones, ``--short-final`` passes
     the scoring caps).
@@ -257,7 +257,7 @@ def run_concealed(
         raise BayescrashInputError(
             f"channels must be one of {', '.join(CHANNEL_SELECTIONS)}, got {channels!r}"
         )
-    tasks = [(str(p), seed, greedy, posterior, channels) for p in paths]
+    tasks = [(str(p), seed, pairs, posterior, channels) for p in paths]
     start = time.perf_counter()
     out_dir.mkdir(parents=True, exist_ok=True)
     log = out_dir / "diagnoses.jsonl"  # one line per finished recording, as they finish
@@ -268,7 +268,7 @@ def run_concealed(
     else:
         results = list(_progress(map(_diagnose_one, tasks), len(tasks), log))
     mode = (
-        ("greedy step" if greedy else "first step only")
+        ("pairs weighed" if pairs else "first step only")
         + (
             ", full-length reported posteriors"
             if posterior is None

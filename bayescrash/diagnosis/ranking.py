@@ -1,11 +1,12 @@
 """Name the physics left out: weigh every candidate extension by its evidence and choose.
 
 See docs/diagnosis.md#the-decision-rule for the Laplace Bayes factors, the verdict, the
-greedy second step, and how the bar was fixed on the development sets.
+second step (every pair of mechanisms), and how the bar was fixed on the development sets.
 """
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -112,6 +113,7 @@ def _comparison(step: int, fit: CandidateFit, parent: CandidateFit, rule: Decisi
     out = {
         "step": step,
         "candidate": fit.extensions[-1],
+        "model": fit.label,
         "against": parent.label,
         "delta_log_evidence": log_bf,
         "delta_loglik_map": fit.loglik_map - parent.loglik_map,
@@ -129,19 +131,15 @@ def _comparison(step: int, fit: CandidateFit, parent: CandidateFit, rule: Decisi
     return out
 
 
-def rank_mechanisms(
+def select_mechanisms(
     make_fit: Callable[[Sequence[str]], CandidateFit],
     candidates: Sequence[str],
-    rng: np.random.Generator,
     rule: DecisionRule = DecisionRule(),
-    n_scored: int = DEFAULT_N_SCORED,
-    greedy: bool = True,
+    pairs: bool = True,
     progress: Callable[[str], None] = lambda _: None,
-    baseline_settings: SamplerSettings | None = None,
-    reference_settings: SamplerSettings = SCORING_SETTINGS,
     mechanism_of: Callable[[str], str] = registry_mechanism,
 ) -> Ranking:
-    """Run the whole selection (see module docstring).
+    """The decision alone: modes and Laplace evidences, no MCMC.
 
     Parameters
     ----------
@@ -150,30 +148,19 @@ def rank_mechanisms(
         warm-started from the fitted ``parent`` (None for the baseline).
     candidates : sequence of str
         Extension names to try.
-    rng : np.random.Generator
     rule : DecisionRule
-    n_scored : int
-        When no candidate clears the bar, how many of the leading ones are still sampled
-        by MCMC and scored by PSIS-LOO for the report (not for the decision). An
-        accepted model is sampled by the caller (the diagnosis' final run).
-    greedy : bool
-        Try a second mechanism on top of the first.
+    pairs : bool
+        Weigh every pair of mechanisms after the first step (:func:`_pair_step`).
     progress : callable
         Receives one-line progress messages.
-    baseline_settings : SamplerSettings, optional
-        Sampler caps of the baseline's run when the verdict is ``none`` (it is then
-        the reported model; default :data:`SCORING_SETTINGS`).
-    reference_settings : SamplerSettings
-        Sampler caps of the baseline's run when a mechanism is named: it is then only
-        the "before" reference of the checks, ratings and ELPD difference.
     mechanism_of : callable
         The catalogue mechanism of a candidate (default: the extension registry's);
-        the greedy step does not add a second form of a mechanism already named.
+        no pair holds two forms of one mechanism.
 
-    Notes
-    -----
-    The decision needs only the modes and their Laplace evidence, so the baseline is
-    sampled after it, with the caps its role needs.
+    Returns
+    -------
+    Ranking
+        Unsampled: :func:`rank_mechanisms` samples and scores what the report needs.
     """
     progress("fitting the paper's linear model")
     base = make_fit((), None)
@@ -183,44 +170,107 @@ def rank_mechanisms(
         screened[name] = make_fit((name,), base)
     base, screened = _settle_parent(make_fit, base, screened, rule, progress)
     order = sorted(candidates, key=lambda n: -log_bayes_factor(screened[n], base))
-    best = order[0]
-    accepted = rule.accepts(log_bayes_factor(screened[best], base))
+    comparisons = [_comparison(1, screened[order[0]], base, rule)]
+    if not comparisons[0]["accepted"]:
+        return Ranking(base, screened, "none", base, [], comparisons)
+    final, mechanisms = screened[order[0]], [order[0]]
+    if pairs:
+        final, mechanisms = _pair_step(
+            make_fit, order, screened, rule, comparisons, progress, mechanism_of
+        )
+    return Ranking(base, screened, mechanisms[0], final, mechanisms, comparisons)
+
+
+def rank_mechanisms(
+    make_fit: Callable[[Sequence[str]], CandidateFit],
+    candidates: Sequence[str],
+    rng: np.random.Generator,
+    rule: DecisionRule = DecisionRule(),
+    n_scored: int = DEFAULT_N_SCORED,
+    pairs: bool = True,
+    progress: Callable[[str], None] = lambda _: None,
+    baseline_settings: SamplerSettings | None = None,
+    reference_settings: SamplerSettings = SCORING_SETTINGS,
+    mechanism_of: Callable[[str], str] = registry_mechanism,
+) -> Ranking:
+    """Run the whole selection (:func:`select_mechanisms`), then sample for the report.
+
+    Parameters
+    ----------
+    make_fit, candidates, rule, pairs, progress, mechanism_of
+        As :func:`select_mechanisms`.
+    rng : np.random.Generator
+    n_scored : int
+        When no candidate clears the bar, how many of the leading ones are still sampled
+        by MCMC and scored by PSIS-LOO for the report (not for the decision). An
+        accepted model is sampled by the caller (the diagnosis' final run).
+    baseline_settings : SamplerSettings, optional
+        Sampler caps of the baseline's run when the verdict is ``none`` (it is then
+        the reported model; default :data:`SCORING_SETTINGS`).
+    reference_settings : SamplerSettings
+        Sampler caps of the baseline's run when a mechanism is named: it is then only
+        the "before" reference of the checks, ratings and ELPD difference.
+
+    Notes
+    -----
+    The decision needs only the modes and their Laplace evidence, so the baseline is
+    sampled after it, with the caps its role needs.
+    """
+    ranking = select_mechanisms(make_fit, candidates, rule, pairs, progress, mechanism_of)
+    accepted = ranking.verdict != "none"
     progress("sampling the paper's linear model (MCMC + PSIS-LOO)")
     base_caps = reference_settings if accepted else (baseline_settings or SCORING_SETTINGS)
-    sample_and_score(base, rng, base_caps)
+    sample_and_score(ranking.baseline, rng, base_caps)
     if not accepted:  # sampled for the report (an accepted model is sampled by the caller)
+        screened, base = ranking.screened, ranking.baseline
+        order = sorted(screened, key=lambda n: -log_bayes_factor(screened[n], base))
         for name in order[:n_scored]:
             progress(f"scoring {name} out of sample (MCMC + PSIS-LOO)")
             sample_and_score(screened[name], rng)
-    comparisons = [_comparison(1, screened[best], base, rule)]
-    if not accepted:
-        return Ranking(base, screened, "none", base, [], comparisons)
-    final, mechanisms = screened[best], [best]
-    if greedy:
-        final, mechanisms = _greedy_step(
-            make_fit, candidates, final, rule, comparisons, progress, mechanism_of
-        )
-    return Ranking(base, screened, best, final, mechanisms, comparisons)
+        ranking.comparisons[0] = _comparison(1, screened[order[0]], base, rule)
+    return ranking
 
 
-def _greedy_step(make_fit, candidates, winner, rule, comparisons, progress, mechanism_of):
-    """Try each remaining mechanism on top of ``winner``; keep one if it clears the bar.
+def _pair_step(make_fit, order, screened, rule, comparisons, progress, mechanism_of):
+    """Weigh every pair of mechanisms; keep the best if it clears the bar over the best single.
 
-    A form of a mechanism the winner already has (``Extension.mechanism``) is not tried.
+    Forward selection (adding to the first step's winner only) misses a pair whose
+    members explain little alone and much together: on the truthsim development set
+    a plastic unloading read alone as a time offset or a stiffening front was, with a
+    bottoming out, the best model of all (docs/diagnosis.md#the-decision-rule). So
+    every pair of candidates of two different mechanisms (``mechanism_of``) is fitted,
+    warm-started from its stronger member's mode (the first in ``order``), and the pair
+    of highest evidence is weighed against the best single, ``screened[order[0]]``.
+    The pairs that contain that single refit it from their modes first when their mode
+    is better (:func:`_settle_parent`), as the first step does for the linear model.
+
+    Returns
+    -------
+    final : CandidateFit
+        The accepted pair, else the best single.
+    mechanisms : list of str
+        Its extensions, the stronger single first (that is the verdict).
     """
-    named = {mechanism_of(e) for e in winner.extensions}
-    rest = [c for c in candidates if mechanism_of(c) not in named]
-    if not rest:
+    winner = screened[order[0]]
+    rank = {name: i for i, name in enumerate(order)}
+    pairs = [
+        (a, b) if rank[a] < rank[b] else (b, a)
+        for a, b in itertools.combinations(order, 2)
+        if mechanism_of(a) != mechanism_of(b)
+    ]
+    if not pairs:
         return winner, list(winner.extensions)
     fits = {}
-    for name in rest:
-        progress(f"greedy step: fitting {winner.label}+{name}")
-        fits[name] = make_fit((*winner.extensions, name), winner)
-    winner, fits = _settle_parent(make_fit, winner, fits, rule, progress)
-    top = max(rest, key=lambda n: log_bayes_factor(fits[n], winner))
+    for first, second in pairs:
+        progress(f"second step: fitting {first}+{second}")
+        fits[(first, second)] = make_fit((first, second), screened[first])
+    with_winner = {k[1]: f for k, f in fits.items() if k[0] == order[0]}
+    winner, with_winner = _settle_parent(make_fit, winner, with_winner, rule, progress)
+    fits.update({(order[0], second): f for second, f in with_winner.items()})
+    top = max(fits, key=lambda k: fits[k].log_evidence)
     comparisons.append(_comparison(2, fits[top], winner, rule))
     if comparisons[-1]["accepted"]:
-        return fits[top], list(fits[top].extensions)
+        return fits[top], list(top)
     return winner, list(winner.extensions)
 
 

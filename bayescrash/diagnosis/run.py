@@ -19,7 +19,14 @@ from bayescrash.diagnosis.fitting import (
     elpd_difference,
     sample_and_score,
 )
-from bayescrash.diagnosis.ranking import DecisionRule, Ranking, make_fitter, rank_mechanisms
+from bayescrash.diagnosis.ranking import (
+    DecisionRule,
+    Ranking,
+    log_bayes_factor,
+    loglik_breakdown,
+    make_fitter,
+    rank_mechanisms,
+)
 from bayescrash.diagnosis.scan import PHASE_NAMES, MismatchWindow, locate_mismatch
 from bayescrash.inference.assembly import load_for_channels
 from bayescrash.inference.likelihood import CrashLikelihood, LikelihoodConfig
@@ -147,7 +154,7 @@ class Diagnosis:
             "rhat_max": sampling.get("rhat_max"),
             "ess_bulk_min": sampling.get("ess_bulk_min"),
             "candidates": _candidates(self.ranking),
-            "greedy_steps": self.ranking.comparisons,
+            "selection_steps": self.ranking.comparisons,
             "predicted": self.predicted,
             "evidence": base.likelihood.evidence_kinds(),
             "checks": self.checks,
@@ -359,7 +366,7 @@ def diagnose_recording(
     window: Sequence[float] | None = None,
     config: LikelihoodConfig | None = None,
     progress: Callable[[str], None] = lambda _: None,
-    greedy: bool = True,
+    pairs: bool = True,
     posterior: SamplerSettings = POSTERIOR_SETTINGS,
 ) -> Diagnosis:
     """Diagnose one recording (see the package docs, docs/diagnosis.md).
@@ -384,8 +391,9 @@ def diagnose_recording(
     config : LikelihoodConfig, optional
     progress : callable
         Receives one-line progress messages.
-    greedy : bool
-        Try a second mechanism on top of the first.
+    pairs : bool
+        After the first step, weigh every pair of mechanisms against the best single
+        (docs/diagnosis.md#the-decision-rule).
     posterior : SamplerSettings
         Caps of the reported model's run (the final model, or the baseline when the
         verdict is ``none``): default :data:`POSTERIOR_SETTINGS`; the concealed study's
@@ -395,12 +403,12 @@ def diagnose_recording(
     """
     with single_threaded_blas():  # small matrices: threads only contend
         return _diagnose(
-            recording, channels, seed, rule, candidates, window, config, progress, greedy, posterior
+            recording, channels, seed, rule, candidates, window, config, progress, pairs, posterior
         )
 
 
 def _diagnose(
-    recording, channels, seed, rule, candidates, window, config, progress, greedy, posterior
+    recording, channels, seed, rule, candidates, window, config, progress, pairs, posterior
 ) -> Diagnosis:
     start = time.perf_counter()
     rule = rule or DecisionRule()
@@ -408,7 +416,7 @@ def _diagnose(
     rng = np.random.default_rng(seed)
     rec, make_fit, crush = recording_fitter(recording, channels, window, config, rng)
     ranking = rank_mechanisms(
-        make_fit, candidates, rng, rule, progress=progress, baseline_settings=posterior
+        make_fit, candidates, rng, rule, pairs=pairs, progress=progress, baseline_settings=posterior
     )
     if ranking.final is not ranking.baseline:
         progress(f"sampling the posterior of {ranking.final.label} (MCMC + PSIS-LOO)")
@@ -432,7 +440,14 @@ def _diagnose(
         checks.window_residuals(fits, windows),
         time.perf_counter() - start,
         rule,
-        {"phases_s": phases.as_dict(), "final_vs_baseline": {"delta_elpd": delta, "se": se}},
+        {
+            "phases_s": phases.as_dict(),
+            "final_vs_baseline": {
+                "delta_elpd": delta,
+                "se": se,
+                "delta_log_evidence": log_bayes_factor(ranking.final, ranking.baseline),
+            },
+        },
     )
 
 
@@ -502,15 +517,16 @@ def explain(d: Diagnosis) -> str:
         else f"no window was located, so the evidence is spread over the pulse "
         f"(the mechanism shows in the {ext.phase} phase)"
     )
-    names = " and then ".join(mechanism_label(e).replace("_", " ") for e in d.ranking.mechanisms)
-    first = d.ranking.comparisons[0]
-    decided = max(first["delta_loglik_by_evidence"].items(), key=lambda kv: kv[1])
+    names = " and ".join(mechanism_label(e).replace("_", " ") for e in d.ranking.mechanisms)
+    gains = loglik_breakdown(final, base)
+    decided = max(gains.items(), key=lambda kv: kv[1])
     means = {k: v["mean"] for k, v in _param_stats(final, extension_only=True).items()}
+    added = "it" if len(d.ranking.mechanisms) == 1 else "them"
     return " ".join(
         [
             f"The paper's linear model misses {names}: {ext.meaning}. {where.capitalize()}; "
-            f"{phase_text}. Adding it raises the log evidence by "
-            f"{first['delta_log_evidence']:.1f} (most of the gain from {decided[0]}: "
+            f"{phase_text}. Adding {added} raises the log evidence by "
+            f"{log_bayes_factor(final, base):.1f} (most of the gain from {decided[0]}: "
             f"{decided[1]:+.1f}), improves the out-of-sample fit by {delta:.1f} +/- {se:.1f} "
             f"ELPD and changes the RMSE from {checks.rmse(base):.1f} to "
             f"{checks.rmse(final):.1f} m/s^2.",

@@ -170,13 +170,13 @@ def answer(summary: dict) -> str:
                 f"bar of {bar:g}"
             )
     else:
-        first = summary["greedy_steps"][0]
         gain = summary["final_vs_baseline"]
         said = (
             f"the linear model misses "
-            f"{' and '.join(mechanism_label(e) for e in summary['extensions'])}: the log Bayes "
-            f"factor of the first is {first['delta_log_evidence']:.1f} (the rule asks more "
-            f"than {bar:g}), and the final model gains {gain['delta_elpd']:.1f} +/- "
+            f"{' and '.join(mechanism_label(e) for e in summary['extensions'])}: the final "
+            f"model's log Bayes factor over it is {gain['delta_log_evidence']:.1f} (the rule "
+            f"asks more than {bar:g} at each step: a mechanism over the linear model, a pair "
+            f"over the best single), and it gains {gain['delta_elpd']:.1f} +/- "
             f"{gain['se']:.1f} ELPD out of sample"
         )
     ratings = "; ".join(
@@ -296,20 +296,20 @@ def write_report(diagnosis, summary: dict, out_dir: Path) -> dict[str, Path]:
     )  # fmt: skip
     doc.add("figure", (paths["candidates"], "Log Bayes factor of each candidate."))
     groups = sorted(
-        {g for step in summary["greedy_steps"] for g in step["delta_loglik_by_evidence"]}
+        {g for step in summary["selection_steps"] for g in step["delta_loglik_by_evidence"]}
     )
     doc.table(
-        ["step", "candidate", "against", "log Bayes factor", "accepted", *groups],
+        ["step", "model", "against", "log Bayes factor", "accepted", *groups],
         [
             [
                 step["step"],
-                step["candidate"],
+                step["model"],
                 step["against"],
                 step["delta_log_evidence"],
                 step["accepted"],
                 *(step["delta_loglik_by_evidence"].get(g, "") for g in groups),
             ]
-            for step in summary["greedy_steps"]
+            for step in summary["selection_steps"]
         ],
         "Which evidence decided: log-likelihood gain at the modes by channel, velocity and "
         "static crush (sequential terms: a velocity gain is given its channel's acceleration)",

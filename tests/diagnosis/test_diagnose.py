@@ -79,7 +79,7 @@ def test_json_schema(separation_diagnosis):
     }  # fmt: skip
     assert d["extensions"] == ["contact_separation"] == d["mechanisms"]
     assert d["decision_rule"]["criterion"] == "laplace_log_bayes_factor"
-    first = d["greedy_steps"][0]
+    first = d["selection_steps"][0]
     assert first["accepted"] == (first["delta_log_evidence"] > d["decision_rule"]["min_log_bf"])
     # how each posterior was sampled; a mechanism was named, so the baseline is only the
     # "before" reference and got the short scoring caps
@@ -283,7 +283,7 @@ def test_each_mechanism_recovered_on_a_concealed_case(name):
     for truth in cases:
         csv = truth.with_name(truth.name.replace(".truth.json", ".csv"))
         verdicts.append(
-            diagnose_recording(csv, seed=0, greedy=False, posterior=SCORING_SETTINGS).verdict
+            diagnose_recording(csv, seed=0, pairs=False, posterior=SCORING_SETTINGS).verdict
         )
     assert verdicts.count(name) >= 2, verdicts
 
@@ -298,7 +298,7 @@ def test_real_nhtsa_test(v10146_path):
     d = diagnose_recording(v10146_path, channels=["95:m1", "93:m2"], seed=0)
     out = d.to_json()
     assert out["mechanisms"][0] == "plastic_unloading"
-    first = out["greedy_steps"][0]
+    first = out["selection_steps"][0]
     assert first["delta_log_evidence"] > out["decision_rule"]["min_log_bf"]
     by = first["delta_loglik_by_evidence"]
     assert max(by, key=by.get) == "static_crush"
@@ -316,7 +316,7 @@ def test_plastic_unloading_rates_higher_than_linear():
         model, np.r_[BASE, 6.0], np.random.default_rng(5), masses=("m2",),
         noise_fraction=0.03, n_samples=2500,
     )  # fmt: skip
-    d = diagnose_recording(rec, seed=1, candidates=("plastic_unloading",), greedy=False)
+    d = diagnose_recording(rec, seed=1, candidates=("plastic_unloading",), pairs=False)
     out = d.to_json()
     assert out["verdict"] == "plastic_unloading"
     before, after = out["baseline"]["rating"]["acc_m2"], out["extended"]["rating"]["acc_m2"]

@@ -61,13 +61,14 @@ def sampled(monkeypatch):
 
 def test_largest_bayes_factor_wins_and_a_second_must_clear_the_bar_too(sampled):
     table = {(): 0.0, ("a",): 10.0, ("b",): 4.0, ("c",): -3.0,
-             ("a", "b"): 11.0, ("a", "c"): 20.0}  # fmt: skip
+             ("a", "b"): 11.0, ("a", "c"): 20.0, ("b", "c"): 5.0}  # fmt: skip
     r = rank_mechanisms(_make_fit(table), ["a", "b", "c"], np.random.default_rng(0),
                         DecisionRule(min_log_bf=3.0), baseline_settings=LONG,
                         mechanism_of=_own_name)  # fmt: skip
     assert r.verdict == "a" and r.mechanisms == ["a", "c"]
     assert [c["delta_log_evidence"] for c in r.comparisons] == [10.0, 10.0]
     assert [c["against"] for c in r.comparisons] == ["linear", "a"]
+    assert [c["model"] for c in r.comparisons] == ["a", "a+c"]
     assert r.comparisons[0]["delta_loglik_by_evidence"] == {"acc_m2": pytest.approx(10.0)}
     # an accepted model is sampled by the caller; the baseline, now only the "before"
     # reference, gets the short caps
@@ -148,9 +149,10 @@ def test_a_refit_that_does_not_raise_the_posterior_leaves_the_baseline(sampled):
     assert not r.baseline.notes
 
 
-def test_the_greedy_step_skips_a_second_form_of_the_named_mechanism(sampled):
-    # "a2" is another form of mechanism "a": on top of "a" only "b" is tried
-    table = {(): 0.0, ("a",): 10.0, ("a2",): 9.0, ("b",): 1.0, ("a", "b"): 12.5}
+def test_no_pair_holds_two_forms_of_one_mechanism(sampled):
+    # "a2" is another form of mechanism "a": the pairs are a+b and a2+b only
+    table = {(): 0.0, ("a",): 10.0, ("a2",): 9.0, ("b",): 1.0, ("a", "b"): 12.5,
+             ("a2", "b"): 11.0}  # fmt: skip
     tried = []
     make = _make_fit(table)
 
@@ -162,4 +164,55 @@ def test_the_greedy_step_skips_a_second_form_of_the_named_mechanism(sampled):
                         DecisionRule(min_log_bf=2.0), baseline_settings=LONG,
                         mechanism_of=lambda n: n.rstrip("2"))  # fmt: skip
     assert r.verdict == "a" and r.mechanisms == ["a", "b"]
-    assert ("a", "a2") not in tried and ("a", "b") in tried
+    assert ("a", "a2") not in tried and ("a2", "a") not in tried
+    assert ("a", "b") in tried and ("a2", "b") in tried
+
+
+def test_a_pair_that_only_works_together_beats_a_stand_in_single(sampled):
+    """b and c explain little alone (c less than the linear model) but much together:
+    forward selection from the winner a would never reach b+c."""
+    table = {(): 0.0, ("a",): 5.0, ("b",): 1.0, ("c",): -6.0,
+             ("a", "b"): 6.0, ("a", "c"): 5.5, ("b", "c"): 12.0}  # fmt: skip
+    parents = {}
+    make = _make_fit(table)
+
+    def make_fit(extensions, parent=None):
+        parents.setdefault(tuple(extensions), None if parent is None else parent.label)
+        return make(extensions, parent)
+
+    r = rank_mechanisms(make_fit, ["a", "b", "c"], np.random.default_rng(0),
+                        DecisionRule(min_log_bf=2.0), baseline_settings=LONG,
+                        mechanism_of=_own_name)  # fmt: skip
+    # the stronger single of the pair first: it is the verdict
+    assert r.mechanisms == ["b", "c"] and r.verdict == "b" and r.final.label == "b+c"
+    assert parents[("b", "c")] == "b"  # warm-started from its stronger member
+    # the pair is weighed against the best single, not against its own member
+    step = r.comparisons[1]
+    assert (step["model"], step["against"], step["accepted"]) == ("b+c", "a", True)
+    assert step["delta_log_evidence"] == pytest.approx(7.0)
+
+
+def test_a_pair_must_clear_the_bar_over_the_best_single_not_its_own_member(sampled):
+    # b+c gains 8 over b but only 1.5 over a: refused
+    table = {(): 0.0, ("a",): 10.5, ("b",): 4.0, ("c",): 3.0,
+             ("a", "b"): 11.0, ("a", "c"): 9.0, ("b", "c"): 12.0}  # fmt: skip
+    r = rank_mechanisms(_make_fit(table), ["a", "b", "c"], np.random.default_rng(0),
+                        DecisionRule(min_log_bf=2.0), mechanism_of=_own_name)  # fmt: skip
+    assert r.mechanisms == ["a"] and r.verdict == "a"
+    assert r.comparisons[1]["model"] == "b+c" and r.comparisons[1]["accepted"] is False
+
+
+def test_without_the_second_step_no_pair_is_fitted(sampled):
+    table = {(): 0.0, ("a",): 5.0, ("b",): 1.0, ("a", "b"): 20.0}
+    tried = []
+    make = _make_fit(table)
+
+    def make_fit(extensions, parent=None):
+        tried.append(tuple(extensions))
+        return make(extensions, parent)
+
+    r = rank_mechanisms(make_fit, ["a", "b"], np.random.default_rng(0),
+                        DecisionRule(min_log_bf=2.0), pairs=False,
+                        mechanism_of=_own_name)  # fmt: skip
+    assert r.mechanisms == ["a"] and len(r.comparisons) == 1
+    assert all(len(t) < 2 for t in tried)

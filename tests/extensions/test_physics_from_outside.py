@@ -84,7 +84,7 @@ def test_diagnose_names_the_new_mechanism(preload):
     """Against a built-in rival, scored with the generator's own noise model (AR(1))."""
     ar1 = LikelihoodConfig(noise="ar1")
     d = diagnose(
-        _preload_recording(preload), seed=1, greedy=False, posterior=SCORING_SETTINGS, config=ar1,
+        _preload_recording(preload), seed=1, pairs=False, posterior=SCORING_SETTINGS, config=ar1,
         candidates=(preload, "plastic_unloading"),
     ).to_json()  # fmt: skip
     assert {c["mechanism"] for c in d["candidates"]} == {preload, "plastic_unloading"}
@@ -93,10 +93,10 @@ def test_diagnose_names_the_new_mechanism(preload):
 
 @pytest.mark.slow
 def test_diagnose_tries_and_names_the_new_mechanism_among_all(preload):
-    """Every registered mechanism as candidate (first greedy step only)."""
+    """Every registered mechanism as candidate (first step only)."""
     ar1 = LikelihoodConfig(noise="ar1")
     d = diagnose(
-        _preload_recording(preload), seed=1, greedy=False, posterior=SCORING_SETTINGS, config=ar1
+        _preload_recording(preload), seed=1, pairs=False, posterior=SCORING_SETTINGS, config=ar1
     )
     d = d.to_json()
     assert preload in {c["mechanism"] for c in d["candidates"]}
