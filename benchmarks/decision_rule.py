@@ -172,7 +172,14 @@ def main(argv: list[str] | None = None) -> int:
             screen_one, map(str, paths), [args.noise] * len(paths), [not args.no_pairs] * len(paths)
         )
         for k, row in enumerate(jobs, 1):
-            print(f"[{k}/{len(paths)}] {row['name']} {row['wall_s']:.0f} s", file=sys.stderr)
+            sel = row["selection"]
+            print(
+                f"[{k}/{len(paths)}] {row['name']} {row['wall_s']:.0f} s: first step "
+                f"{'+'.join(sel['first_step']) or 'none'}, with pairs "
+                f"{'+'.join(sel['with_pairs']) or 'none'}",
+                file=sys.stderr,
+                flush=True,
+            )
             rows.append(row)
     for path, row in zip(paths, rows, strict=True):
         row["set"] = str(path.parent)
