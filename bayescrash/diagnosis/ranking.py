@@ -252,11 +252,9 @@ def _pair_step(make_fit, order, screened, rule, comparisons, progress, mechanism
         Its extensions, the stronger single first (that is the verdict).
     """
     winner = screened[order[0]]
-    rank = {name: i for i, name in enumerate(order)}
+    # combinations of ``order`` keep its order: the stronger single comes first
     pairs = [
-        (a, b) if rank[a] < rank[b] else (b, a)
-        for a, b in itertools.combinations(order, 2)
-        if mechanism_of(a) != mechanism_of(b)
+        (a, b) for a, b in itertools.combinations(order, 2) if mechanism_of(a) != mechanism_of(b)
     ]
     if not pairs:
         return winner, list(winner.extensions)
