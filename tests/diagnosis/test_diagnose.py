@@ -249,7 +249,7 @@ def test_cli_final_steps_caps_the_reported_run(tmp_path, capsys):
 
 #: Mechanisms the current rule names on fewer than 2 of their 3 concealed cases
 #: (docs/concealed_results.md, Bayes-factor section: 1/3 each); open in issue 11.
-_KNOWN_MISSES = {"bottoming_out", "quadratic_damping"}
+_KNOWN_MISSES = {"quadratic_damping"}
 
 
 @pytest.mark.slow
@@ -270,8 +270,9 @@ def test_each_mechanism_recovered_on_a_concealed_case(name):
     The target of issue 11 (85% on the whole set) asks at least this of every
     mechanism. Under the Bayes-factor rule (docs/concealed_results.md) plastic
     unloading and contact separation are named on 3/3, time offset, progressive
-    stiffness and sensor filter on 2/3, bottoming out and quadratic damping on 1/3
-    (strict xfail: the test says so when they are fixed).
+    stiffness and sensor filter on 2/3, quadratic damping on 1/3 (strict xfail: the
+    test says so when it is fixed). Bottoming out was 1/3 until 2026-12-21 and is 2/3
+    since 2026-12-22 (concealed_010, a close call, now named right).
     """
     cases = [
         p
