@@ -90,27 +90,22 @@ def pairs(row: dict) -> list[str]:
 
 
 def score(rows: list[dict], rule) -> dict:
-    """Top-1, false alarms, both and at least one of two, in catalogue mechanisms."""
-    from bayescrash.diagnosis.concealed import true_mechanisms
+    """Top-1, false alarms, both and at least one of two, in catalogue mechanisms.
+
+    The counting is the decision rule benchmark's (``decision_rule.selection_scores``).
+    """
+    from decision_rule import selection_scores, truth_of
+
     from bayescrash.model.physics import mechanism_of
 
-    out = dict.fromkeys(("top1", "n_single", "false_alarms", "n_none", "both", "one"), 0)
-    out["n_double"] = 0
-    for row in rows:
-        path = Path(row["path"])
-        truth = true_mechanisms(json.loads(path.with_suffix(".truth.json").read_text()))
-        named = [mechanism_of(e) for e in rule(row)]
-        if not truth:
-            out["n_none"] += 1
-            out["false_alarms"] += bool(named)
-        elif len(truth) == 1:
-            out["n_single"] += 1
-            out["top1"] += bool(named) and named[0] == truth[0]
-        else:
-            out["n_double"] += 1
-            out["both"] += set(truth) <= set(named)
-            out["one"] += bool(set(truth) & set(named))
-    return out
+    scored = [
+        {
+            "truth": truth_of(Path(row["path"])),
+            "selection": {"rule": [mechanism_of(e) for e in rule(row)]},
+        }
+        for row in rows
+    ]
+    return selection_scores(scored, "rule")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -145,9 +140,9 @@ def main(argv: list[str] | None = None) -> int:
         for name, rule in (("forward", forward), ("pairs", pairs)):
             s = score(rows, rule)
             print(
-                f"{d} {name:8s} top-1 {s['top1']}/{s['n_single']}  false alarms "
-                f"{s['false_alarms']}/{s['n_none']}  both of two {s['both']}/{s['n_double']}  "
-                f"at least one {s['one']}/{s['n_double']}"
+                f"{d} {name:8s} top-1 {s['top1_single']}/{s['n_single']}  false alarms "
+                f"{s['false_alarms']}/{s['n_none']}  both of two {s['both_of_two']}/"
+                f"{s['n_double']}  at least one {s['one_of_two']}/{s['n_double']}"
             )
     return 0
 
