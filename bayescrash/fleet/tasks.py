@@ -146,7 +146,10 @@ def _recording_columns(rec, channel_id: str | None) -> dict:
         "impact_speed_mps": float(meta.impact_speed_mps),
     }
     setup = setup_record(meta)
-    row["test_configuration"] = (setup or {}).get("configuration") or ""
+    # the EV5 code, else the header's own words (ISO-MME Type / Subtype of the test)
+    row["test_configuration"] = (setup or {}).get("configuration") or (setup or {}).get(
+        "stated_as", ""
+    )
     row["setup_findings"] = " | ".join(setup["findings"]) if setup else ""
     cid = channel_id if channel_id is not None else rec.default_channel_id()
     ch = rec.channel(cid)

@@ -34,6 +34,7 @@ from bayescrash.recordings.recording import (
     Channel,
     ChannelKey,
     ChannelListing,
+    ImpactSetup,
     Recording,
     RecordingMetadata,
     key_list,
@@ -231,10 +232,42 @@ def _metadata(header: _Header, where: str, source: str) -> RecordingMetadata:
         sensor_mass=val.normalize_sensor_mass(extras.get("sensor_mass", "m2"), where),
         filter=val.normalize_filter(extras.get("filter", "none"), where),
         source=source,
-        setup=val.impact_setup(extras["setup"], where) if "setup" in extras else None,
+        setup=val.impact_setup(extras["setup"], where)
+        if "setup" in extras
+        else _setup(header, where),
     )
     val.validate_metadata(meta, where)
     return meta
+
+
+def _setup(header: _Header, where: str) -> ImpactSetup | None:
+    """The test setup an ISO-MME header states in its own fields (None: it states none).
+
+    ``Type of the test``, ``Subtype of the test`` and ``Test type`` become
+    ``stated_as``; ``Impact side test object 1`` the ``impact_side``; the velocity of
+    test objects 2... , when not 0, another vehicle's speed (docs/isomme.md#the-test-setup).
+    """
+    words: list[str] = []
+    for name in ("Type of the test", "Subtype of the test", "Test type"):
+        text = header.get(name)
+        if text and text not in words:
+            words.append(text)
+    side = header.get("Impact side test object 1")
+    others = []
+    for n in range(2, 10):
+        field = f"Velocity test object {n}"
+        text = header.get(field)
+        if text is not None:
+            speed = _value_with_unit(text, _SPEED_UNITS, "m/s", field, where)
+            if speed != 0.0:
+                others.append(round(speed * 3.6, 6))
+    if not (words or side or others):
+        return None
+    return ImpactSetup(
+        stated_as=" / ".join(words),
+        impact_side=side.upper() if side else None,
+        other_vehicle_speeds_kmh=tuple(others),
+    )
 
 
 # ----------------------------------------------------------------------------- channels

@@ -91,15 +91,18 @@ def _unique_codes(recording: Recording) -> dict[str, str]:
 
 def _mme_text(recording: Recording, test: str) -> str:
     meta = recording.metadata
+    setup = meta.setup
     lines = [
         _line("Data format edition number", "1.6"),
         _line("Laboratory name", "NOVALUE"),
         _line("Test number", test),
         _line("Title", meta.title or "NOVALUE"),
+        _line("Type of the test", (setup.stated_as if setup else "") or "NOVALUE"),
         _line("Number of test objects", 1),
         _line("Name of test object 1", meta.vehicle or "NOVALUE"),
         _line("Velocity test object 1", repr(float(meta.impact_speed_mps))),
         _line("Mass test object 1", repr(float(meta.test_mass_kg))),
+        _line("Impact side test object 1", (setup.impact_side if setup else None) or "NOVALUE"),
         _line("Comments", "written by bayescrash; SI units"),
     ]
     extras: dict[str, object] = {

@@ -6,6 +6,7 @@ finding, or raises under ``strict``. See docs/reliability.md#plausibility-checks
 
 from __future__ import annotations
 
+import re
 import warnings
 import weakref
 from collections.abc import Iterable
@@ -43,6 +44,27 @@ POLE_SHAPES = frozenset({"POL"})
 #: lateral offset (mm, about 5 % of a car's width) read as a head-on, centred impact.
 ANGLE_TOL_DEG = 5.0
 OFFSET_TOL_MM = 100.0
+#: Words in a header's own description of the test (ImpactSetup.stated_as, e.g. ISO-MME
+#: ``Type of the test``) that name a test the models are not built for: (what it is,
+#: pattern, matched case-insensitively on word boundaries). "Full overlap" and "full
+#: width" name nothing here.
+STATED_TEST_WORDS: tuple[tuple[str, str], ...] = (
+    ("a partial overlap", r"offset|(small|partial|moderate)[- ]overlap|odb|mpdb|[1-9]\d?\s*%"),
+    ("a deformable barrier", r"deformable|odb|mpdb|pdb|honeycomb|ae-?mdb"),
+    ("a pole", r"poles?"),
+    ("an oblique impact", r"oblique|angled"),
+    ("a side impact", r"side[- ](impact|crash|mdb|pole|barrier)|lateral[- ]impact"),
+    ("a rear impact", r"rear[- ](impact|crash|end|mdb|barrier)"),
+    (
+        "a moving barrier or another vehicle",
+        r"mpdb|ae-?mdb|mdb|(moving|mobile) barrier|car[- ]to[- ]car|vehicle[- ]to[- ]vehicle|c2c",
+    ),
+    ("a sled test", r"sled|sledge"),
+    ("a component or pedestrian test", r"pedestrian|headform|legform|component|impactor"),
+)
+#: Impact sides (ImpactSetup.impact_side, ISO-MME ``Impact side test object 1``) that
+#: are not the front; any other value is not judged.
+NOT_FRONT_SIDES = frozenset({"LE", "LEFT", "RI", "RIGHT", "RE", "REAR", "BACK"})
 
 
 @dataclass(frozen=True)
@@ -260,7 +282,38 @@ def check_setup(setup: ImpactSetup | None, where: str) -> list[Finding]:
                 "the models have one car and a fixed wall",
             )
         )
+    named = stated_test_kinds(setup.stated_as)
+    if named:
+        out.append(
+            Finding(
+                "setup",
+                f"{where}: the header calls the test {setup.stated_as!r}, which names "
+                f"{', '.join(named)}; the models describe a car against a rigid, "
+                "full-width wall, head on",
+            )
+        )
+    if setup.impact_side in NOT_FRONT_SIDES:
+        out.append(
+            Finding(
+                "setup",
+                f"{where}: the impact side of the tested car is {setup.impact_side}, not "
+                "its front; the models describe a frontal impact",
+            )
+        )
     return out
+
+
+def stated_test_kinds(text: str) -> list[str]:
+    """What of :data:`STATED_TEST_WORDS` a header's description of the test names.
+
+    ``"FRONTAL / ODB 40%"`` -> ``["a partial overlap", "a deformable barrier"]``;
+    ``"Full width rigid barrier"`` -> ``[]``.
+    """
+    return [
+        kind
+        for kind, pattern in STATED_TEST_WORDS
+        if re.search(rf"(?<![a-z0-9])(?:{pattern})(?![a-z0-9])", text, re.IGNORECASE)
+    ]
 
 
 def _checked(chan: Channel) -> bool:

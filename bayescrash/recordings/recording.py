@@ -226,7 +226,15 @@ class ImpactSetup:
     pdof_deg : float or None
         Principal direction of force on the vehicle (EV5 VEHICLE PDOF, degrees; 0 frontal).
     other_vehicle_speeds_kmh : tuple of float
-        Speeds of any other vehicle the header lists (EV5 VEHICLE cards 2...), km/h.
+        Speeds of any other vehicle the header lists (EV5 VEHICLE cards 2...; ISO-MME
+        ``Velocity test object 2...`` when not 0), km/h.
+    stated_as : str
+        The header's own words for the kind of test (ISO-MME ``Type of the test``,
+        ``Subtype of the test`` and ``Test type``, joined by " / "; "" for EV5, whose
+        codes say it).
+    impact_side : str or None
+        Side of the tested car that is struck (ISO-MME ``Impact side test object 1``,
+        upper case, e.g. ``"FR"``, ``"LE"``).
     """
 
     configuration: str | None = None
@@ -238,6 +246,8 @@ class ImpactSetup:
     barrier_description: str = ""
     pdof_deg: float | None = None
     other_vehicle_speeds_kmh: tuple[float, ...] = ()
+    stated_as: str = ""
+    impact_side: str | None = None
 
     def as_dict(self) -> dict:
         """JSON-ready copy (the speeds as a list)."""

@@ -352,8 +352,15 @@ def _one_mass(value: object, key: str, where: str) -> str:
     raise InvalidMetadataError(f"{where}: {key} = {quote(value)} must be 'm1' or 'm2'")
 
 
-_SETUP_CODES = ("configuration", "test_type", "barrier_rigidity", "barrier_shape")
+_SETUP_CODES = (
+    "configuration",
+    "test_type",
+    "barrier_rigidity",
+    "barrier_shape",
+    "impact_side",
+)
 _SETUP_NUMBERS = ("impact_angle_deg", "offset_mm", "pdof_deg")
+_SETUP_TEXTS = ("barrier_description", "stated_as")
 
 
 def impact_setup(value: object, where: str) -> ImpactSetup:
@@ -364,7 +371,12 @@ def impact_setup(value: object, where: str) -> ImpactSetup:
     """
     if not isinstance(value, Mapping):
         raise InvalidMetadataError(f"{where}: setup must be a JSON object, got {quote(value)}")
-    fields = (*_SETUP_CODES, *_SETUP_NUMBERS, "barrier_description", "other_vehicle_speeds_kmh")
+    fields = (
+        *_SETUP_CODES,
+        *_SETUP_NUMBERS,
+        *_SETUP_TEXTS,
+        "other_vehicle_speeds_kmh",
+    )
     unknown = sorted(set(value) - set(fields) - {"findings"})
     if unknown:
         raise InvalidMetadataError(
@@ -381,8 +393,9 @@ def impact_setup(value: object, where: str) -> ImpactSetup:
     for key in _SETUP_NUMBERS:
         if value.get(key) is not None:
             kw[key] = number(value[key], f"setup.{key}", where)
-    if value.get("barrier_description") is not None:
-        kw["barrier_description"] = str(value["barrier_description"])
+    for key in _SETUP_TEXTS:
+        if value.get(key) is not None:
+            kw[key] = str(value[key])
     speeds = value.get("other_vehicle_speeds_kmh") or []
     if not isinstance(speeds, list):
         speeds = [speeds]

@@ -331,3 +331,114 @@ def test_channel_file_without_final_line_end_warns(tmp_path: Path) -> None:
     root = write_folder(tmp_path / "T0042", files)
     with pytest.warns(PlausibilityWarning, match=r"T0042\.001: line \d+, the last, has no line"):
         read_isomme(root, ["10SILLLEMI00ACXD"])
+
+
+# ----------------------------------------------------------------------------- test setup
+# The ISO header's own fields for how the test was run (docs/isomme.md#the-test-setup).
+# Expected values are written here from the header text, not taken from the reader.
+
+
+def _with_setup_fields(**fields: str) -> str:
+    """The hand-written header with ``Name :value`` lines added before its comment."""
+    extra = "".join(f"{name.replace('_', ' '):<28}:{value}\n" for name, value in fields.items())
+    head = MME.format(vehicle="Citroën C4", speed="56.3 km/h", mass="1450.5")
+    return head.replace("Comments", extra + "Comments", 1)
+
+
+def _setup_of(tmp_path: Path, **fields: str):
+    files = make_files(**{"T0042.mme": _with_setup_fields(**fields)})
+    return read_isomme(write_folder(tmp_path / "T0042", files)).metadata.setup
+
+
+def test_a_header_without_setup_fields_states_no_setup(folder: Path) -> None:
+    assert read_isomme(folder).metadata.setup is None  # its Title is not judged
+
+
+def test_an_offset_deformable_test_is_read_and_warned_about(tmp_path: Path) -> None:
+    from bayescrash.recordings.plausibility import check_setup
+
+    setup = _setup_of(
+        tmp_path,
+        Type_of_the_test="FRONTAL",
+        Subtype_of_the_test="ODB 40%",
+        Impact_side_test_object_1="fr",
+        Velocity_test_object_2="0",  # a fixed object listed as test object 2
+    )
+    assert setup.stated_as == "FRONTAL / ODB 40%"
+    assert (setup.impact_side, setup.other_vehicle_speeds_kmh) == ("FR", ())
+    (finding,) = check_setup(setup, "T0042")
+    assert "a partial overlap, a deformable barrier" in finding.message
+
+
+def test_a_full_width_rigid_wall_test_gets_no_finding(tmp_path: Path) -> None:
+    from bayescrash.recordings.plausibility import check_setup
+
+    setup = _setup_of(
+        tmp_path, Type_of_the_test="FRONTAL", Subtype_of_the_test="FULL WIDTH RIGID BARRIER 100%"
+    )
+    assert setup.stated_as == "FRONTAL / FULL WIDTH RIGID BARRIER 100%"
+    assert check_setup(setup, "T0042") == []
+
+
+def test_a_moving_partner_and_a_side_impact_are_findings(tmp_path: Path) -> None:
+    from bayescrash.recordings.plausibility import check_setup
+
+    setup = _setup_of(
+        tmp_path,
+        Type_of_the_test="MPDB",
+        Velocity_test_object_2="50 km/h",
+        Impact_side_test_object_1="LE",
+    )
+    assert setup.other_vehicle_speeds_kmh == pytest.approx((50.0,), rel=1e-9)
+    messages = [f.message for f in check_setup(setup, "T0042")]
+    assert len(messages) == 3
+    assert "another vehicle (speed 50 km/h)" in messages[0]
+    assert "a moving barrier or another vehicle" in messages[1]
+    assert "impact side of the tested car is LE" in messages[2]
+
+
+@pytest.mark.parametrize(
+    ("stated", "kinds"),
+    [
+        ("Driver-side small overlap 25%", ["a partial overlap"]),
+        ("Side pole 32 km/h", ["a pole", "a side impact"]),
+        ("Frontal 30 deg angled barrier", ["an oblique impact"]),
+        ("Rear impact", ["a rear impact"]),
+        ("Sled", ["a sled test"]),
+        ("NCAP frontal rigid barrier, 56 km/h", []),
+        ("100% overlap", []),
+        ("Full overlap frontal, driver side camera", []),
+    ],
+)
+def test_the_words_a_header_uses_for_its_test(stated: str, kinds: list[str]) -> None:
+    from bayescrash.recordings.plausibility import stated_test_kinds
+
+    assert stated_test_kinds(stated) == kinds
+
+
+def test_an_unreadable_partner_speed_is_an_error(tmp_path: Path) -> None:
+    with pytest.raises(InvalidMetadataError, match="Velocity test object 2 is not a number"):
+        _setup_of(tmp_path, Velocity_test_object_2="fast")
+
+
+def test_the_writer_states_the_setup_in_iso_fields_too(tmp_path: Path) -> None:
+    from bayescrash.recordings import ImpactSetup
+
+    rec = read_isomme(write_folder(tmp_path / "T0042", make_files()), ["10SILLLEMI00ACXD"])
+    setup = ImpactSetup(stated_as="FRONTAL / ODB 40%", impact_side="FR", offset_mm=-250.0)
+    rec = dataclasses.replace(rec, metadata=dataclasses.replace(rec.metadata, setup=setup))
+    out = write_isomme(rec, tmp_path / "copy")
+    assert read_isomme(out).metadata.setup == setup  # the bayescrash comment: exact
+    mme = next(out.glob("*.mme"))
+    text = mme.read_bytes().decode("latin-1")  # the writer's encoding keeps "Citroën"
+    assert "Type of the test            :FRONTAL / ODB 40%" in text
+    assert "Impact side test object 1   :FR" in text
+    # what another tool's copy without the bayescrash comments gives: the ISO fields
+    kept = [line for line in text.splitlines(True) if "bayescrash.setup" not in line]
+    mme.write_bytes("".join(kept).encode("latin-1"))
+    foreign = read_isomme(out).metadata.setup
+    assert (foreign.stated_as, foreign.impact_side, foreign.offset_mm) == (
+        "FRONTAL / ODB 40%",
+        "FR",
+        None,
+    )

@@ -169,3 +169,38 @@ def test_an_all_zero_crush_profile_is_read_as_not_measured(v10146_path, tmp_path
         v10146_path, tmp_path / "one", lambda lines: _set_field(lines, "VEHICLE", 47, "0")
     )
     assert list(_load(path).metadata.static_crush_mm) == [0, 466, 511, 518, 489, 370]
+
+
+def test_the_fleet_table_shows_the_configuration_and_the_findings(v10146_path, tmp_path):
+    """EV5's code for v10146; an ISO-MME copy whose header calls it an ODB test."""
+    import dataclasses
+
+    from bayescrash.fleet.tasks import _recording_columns
+    from bayescrash.recordings.isomme import read_isomme
+    from bayescrash.recordings.isomme_writer import write_isomme
+
+    rec = _load(v10146_path)
+    row = _recording_columns(rec, None)
+    assert (row["test_configuration"], row["setup_findings"]) == ("VTB", "")
+    odb = dataclasses.replace(
+        rec, metadata=dataclasses.replace(rec.metadata, setup=ImpactSetup(stated_as="ODB 40%"))
+    )
+    row = _recording_columns(read_isomme(write_isomme(odb, tmp_path / "iso")), None)
+    assert row["test_configuration"] == "ODB 40%"
+    assert "a partial overlap, a deformable barrier" in row["setup_findings"]
+
+
+def test_a_sidecar_may_state_the_header_words_and_the_impact_side(v10146_path, tmp_path):
+    from bayescrash.recordings import write_recording_csv
+
+    csv, side = write_recording_csv(_load(v10146_path), tmp_path / "r.csv")
+    text = side.read_text()
+    assert '"stated_as": ""' in text and '"impact_side": null' in text
+    side.write_text(
+        text.replace('"stated_as": ""', '"stated_as": "Side MDB"').replace(
+            '"impact_side": null', '"impact_side": "ri"'
+        )
+    )
+    setup = load_recording(csv).metadata.setup
+    assert (setup.stated_as, setup.impact_side) == ("Side MDB", "RI")
+    assert len(check_setup(setup, "r")) == 2  # the words; the side
