@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 from results_io import write_result
 
+from bayescrash.cli.options import usable_cores
 from bayescrash.model.physics import candidate_names
 from bayescrash.signal.grid import TimeGrid
 
@@ -64,8 +65,8 @@ def reference_s(n: int = 300) -> float:
     return n * time_reference(theta, TimeGrid(0.0, 1e-4, 1500), "RK45")
 
 
-def one(path: Path) -> dict:
-    """Diagnose one recording; per-stage wall times."""
+def one(path: Path, jobs: int) -> dict:
+    """Diagnose one recording with ``jobs`` fitting processes; per-stage wall times."""
     from bayescrash.diagnosis.run import diagnose_recording
 
     stamps: list[tuple[float, str]] = []
@@ -76,7 +77,7 @@ def one(path: Path) -> dict:
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        result = diagnose_recording(path, seed=0, progress=progress)
+        result = diagnose_recording(path, seed=0, progress=progress, jobs=jobs)
     total = time.perf_counter() - start
     stamps.append((total, "done"))
     stages = [(msg, t1 - t0) for (t0, msg), (t1, _) in itertools.pairwise(stamps)]
@@ -102,6 +103,13 @@ def main() -> None:
     parser.add_argument("paths", nargs="*", type=Path, default=[DEFAULT])
     parser.add_argument("--n", type=int, default=5, help="recordings per folder (default 5)")
     parser.add_argument("--cold", action="store_true", help="clear the kernel cache first")
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        default=usable_cores(),
+        help="processes that fit the candidates and pairs, as `diagnose --jobs` "
+        "(default: every usable core, as the command)",
+    )
     args = parser.parse_args()
     if args.cold:
         from bayescrash.model.solvers.kernel_cache import cache_dir
@@ -111,7 +119,7 @@ def main() -> None:
     ref_before = reference_s()
     runs = []
     for path in recordings(args.paths, args.n):
-        r = one(path)
+        r = one(path, args.jobs)
         runs.append(r)
         for msg, dt in r["stages"]:
             print(f"  {dt:7.1f} s  {msg}")
@@ -135,7 +143,8 @@ def main() -> None:
     write_result(
         "diagnosis",
         f"`bench_diagnosis.py`: median of {len(runs)} diagnoses ({names}; baseline + "
-        f"{len(candidate_names())} candidate forms + pairs + final run)",
+        f"{len(candidate_names())} candidate forms + pairs + final run; "
+        f"{args.jobs} fitting process{'es' if args.jobs > 1 else ''})",
         f"{median:.0f} s",
         reference=f"300 solve_ivp RK45 solutions of the paper's model: {ref:.2f} s",
         ratio=f"{median / ref:.1f} x the reference",
@@ -145,6 +154,7 @@ def main() -> None:
             "reference_s": ref,
             "runs": runs,
             "cold_cache": args.cold,
+            "jobs": args.jobs,
             "load_average_at_start": load,
         },
     )

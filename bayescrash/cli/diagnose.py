@@ -19,6 +19,7 @@ from bayescrash.cli.options import (
     add_evidence_options,
     add_recording_argument,
     likelihood_config,
+    usable_cores,
 )
 from bayescrash.errors import BayescrashInputError
 
@@ -66,6 +67,15 @@ def build_parser() -> argparse.ArgumentParser:
         "cap (the verdict does not depend on it, the intervals do): v10146 converges at "
         "4,400 steps",
     )
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        metavar="N",
+        help="processes that fit the candidates and the pairs of mechanisms at their modes "
+        f"(default: every core this process may use, {usable_cores()} here); the verdict "
+        "and every figure are the same for any N",
+    )
     add_evidence_options(parser)
     parser.add_argument("--no-report", action="store_true", help="write only diagnosis.json")
     return parser
@@ -96,6 +106,9 @@ def execute(args: argparse.Namespace, parser=None) -> int:
     if not path.exists():
         raise BayescrashInputError(f"recording not found: {path}")
     caps = {} if args.final_steps is None else {"posterior": final_caps(args.final_steps)}
+    jobs = usable_cores() if args.jobs is None else args.jobs
+    if jobs < 1:
+        raise BayescrashInputError(f"--jobs must be at least 1, got {args.jobs}")
     folder = runner.output(out, args, [path])
     result = diagnose_recording(
         path,
@@ -103,6 +116,7 @@ def execute(args: argparse.Namespace, parser=None) -> int:
         seed=args.seed,
         config=likelihood_config(args),
         progress=runner.progress,
+        jobs=jobs,
         **caps,
     )
     summary = to_jsonable(result.to_json())

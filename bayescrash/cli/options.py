@@ -182,3 +182,13 @@ def check_option_ranges(args: argparse.Namespace) -> None:
     out = getattr(args, "out", None)
     if out is not None:
         check_out_dir(out)
+
+
+def usable_cores() -> int:
+    """Cores this process may run on (the default of ``--jobs`` where it fits one recording)."""
+    import os
+
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1

@@ -9,7 +9,7 @@ docs/diagnosis.md#fitting-a-candidate.
 from __future__ import annotations
 
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import arviz as az
@@ -283,14 +283,15 @@ def fit_from_parent(
     lik: CrashLikelihood,
     space: ParameterSpace,
     extensions: Sequence[str],
-    parent: CandidateFit,
+    parent_mode: Mapping[str, float],
 ) -> CandidateFit:
-    """Posterior mode of a model that adds parameters to a fitted ``parent``.
+    """Posterior mode of a model that adds parameters to a fitted parent.
 
-    The shared parameters start at the parent's mode; each new parameter starts at
-    its prior median and, separately, near its neutral value (the parent's fit).
+    ``parent_mode`` is the parent's mode by parameter name (:func:`mode_by_name`). The
+    shared parameters start there; each new parameter starts at its prior median and,
+    separately, near its neutral value (the parent's fit).
     """
-    known = dict(zip(parent.space.names, parent.theta_map, strict=True))
+    known = dict(parent_mode)
     new = [i for i, n in enumerate(space.names) if n not in known]
     options = [_start_values(space.specs[i], space.priors[i]) for i in new]
     n_starts = max((len(o) for o in options), default=1)
@@ -307,6 +308,117 @@ def fit_from_parent(
     u_map, value = best
     theta = space.from_unconstrained(u_map[None, :])[0]
     return CandidateFit(tuple(extensions), lik, space, u_map, value, float(lik.loglike(theta)[0]))
+
+
+def mode_by_name(fit: CandidateFit) -> dict[str, float]:
+    """``fit``'s posterior mode in physical units, by parameter name."""
+    return {n: float(v) for n, v in zip(fit.space.names, fit.theta_map, strict=True)}
+
+
+class ModeFitter:
+    """Posterior modes of candidate models on one recording.
+
+    ``fitter(extensions, parent)`` fits one: the baseline (``parent`` None) by the
+    multi-start least squares of :func:`fit_map`, a candidate warm-started from its
+    parent's mode (:func:`fit_from_parent`). ``fitter.many(requests)`` fits several
+    warm-started ones at once, in ``jobs`` forked processes when ``jobs > 1``: the
+    same modes and evidences as one by one (each fit is deterministic), in about
+    ``1/jobs`` of the time (docs/diagnosis.md#fitting-a-candidate).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    observations : Observations
+    config : LikelihoodConfig
+    static_crush_mm : ndarray or None
+        The measured crush profile, shape (n_points,), scored in every model.
+    rng : np.random.Generator
+        Drives the baseline's multi-start least squares.
+    n_starts : int
+    jobs : int
+        Worker processes of :meth:`many` (1: in this process).
+    """
+
+    def __init__(self, vehicle, observations, config, static_crush_mm, rng, n_starts=3, jobs=1):
+        self.vehicle, self.observations, self.config = vehicle, observations, config
+        self.static_crush_mm, self.rng, self.n_starts = static_crush_mm, rng, n_starts
+        self.jobs = max(1, int(jobs))
+
+    def _problem(self, extensions: Sequence[str]):
+        from bayescrash.inference.assembly import likelihood_and_space
+
+        return likelihood_and_space(
+            self.vehicle, self.observations, extensions, self.config, self.static_crush_mm
+        )
+
+    def __call__(
+        self, extensions: Sequence[str], parent: CandidateFit | None = None
+    ) -> CandidateFit:
+        lik, space = self._problem(extensions)
+        if parent is None:
+            return fit_map(lik, space, extensions, self.rng, self.n_starts)
+        return fit_from_parent(lik, space, extensions, mode_by_name(parent))
+
+    def many(
+        self,
+        requests: Sequence[tuple[Sequence[str], CandidateFit]],
+        done: Callable[[int], None] = lambda _: None,
+    ) -> list[CandidateFit]:
+        """Fit every ``(extensions, parent)`` of ``requests`` (parents not None), in order.
+
+        ``done(i)`` is called as request ``i`` is fitted, in order (progress messages).
+        """
+        if self.jobs == 1 or len(requests) < 2:
+            out = []
+            for i, (extensions, parent) in enumerate(requests):
+                out.append(self(extensions, parent))
+                done(i)
+            return out
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        tasks = [(tuple(e), mode_by_name(p)) for e, p in requests]
+        with ProcessPoolExecutor(
+            min(self.jobs, len(tasks)),
+            mp_context=multiprocessing.get_context("fork"),  # inherits the compiled kernels
+            initializer=_adopt_fitter,
+            initargs=(self,),
+        ) as pool:
+            out = []
+            for i, (u_map, log_post, loglik, evidence, notes) in enumerate(
+                pool.map(_fit_in_worker, tasks)
+            ):
+                extensions = tasks[i][0]
+                lik, space = self._problem(extensions)
+                out.append(
+                    CandidateFit(
+                        extensions,
+                        lik,
+                        space,
+                        u_map,
+                        log_post,
+                        loglik,
+                        notes=notes,
+                        evidence=evidence,
+                    )
+                )
+                done(i)
+        return out
+
+
+_WORKER_FITTER: ModeFitter | None = None
+
+
+def _adopt_fitter(fitter: ModeFitter) -> None:
+    global _WORKER_FITTER
+    _WORKER_FITTER = fitter
+
+
+def _fit_in_worker(task: tuple[tuple[str, ...], dict[str, float]]):
+    extensions, parent_mode = task
+    lik, space = _WORKER_FITTER._problem(extensions)
+    fit = fit_from_parent(lik, space, extensions, parent_mode)
+    return fit.u_map, fit.log_post_map, fit.loglik_map, fit.evidence, fit.notes
 
 
 def sample_and_score(

@@ -17,7 +17,6 @@ from bayescrash.diagnosis.fitting import (
     CandidateFit,
     elpd_difference,
     evidence_breakdown,
-    fit_map,
     sample_and_score,
 )
 from bayescrash.inference.sampler import SamplerSettings
@@ -164,10 +163,13 @@ def select_mechanisms(
     """
     progress("fitting the paper's linear model")
     base = make_fit((), None)
-    screened = {}
-    for name in candidates:
-        progress(f"fitting {name} and weighing its evidence")
-        screened[name] = make_fit((name,), base)
+    progress(f"fitting {len(candidates)} candidates and weighing their evidence")
+    fits = fit_all(
+        make_fit,
+        [((name,), base) for name in candidates],
+        lambda i: progress(f"fitted {candidates[i]} ({i + 1}/{len(candidates)})"),
+    )
+    screened = dict(zip(candidates, fits, strict=True))
     base, screened = _settle_parent(make_fit, base, screened, rule, progress)
     order = sorted(candidates, key=lambda n: -log_bayes_factor(screened[n], base))
     comparisons = [_comparison(1, screened[order[0]], base, rule)]
@@ -258,10 +260,13 @@ def _pair_step(make_fit, order, screened, rule, comparisons, progress, mechanism
     ]
     if not pairs:
         return winner, list(winner.extensions)
-    fits = {}
-    for first, second in pairs:
-        progress(f"second step: fitting {first}+{second}")
-        fits[(first, second)] = make_fit((first, second), screened[first])
+    progress(f"second step: fitting {len(pairs)} pairs of mechanisms")
+    done = fit_all(
+        make_fit,
+        [(p, screened[p[0]]) for p in pairs],
+        lambda i: progress(f"second step: fitted {'+'.join(pairs[i])} ({i + 1}/{len(pairs)})"),
+    )
+    fits = dict(zip(pairs, done, strict=True))
     with_winner = {k[1]: f for k, f in fits.items() if k[0] == order[0]}
     winner, with_winner = _settle_parent(make_fit, winner, with_winner, rule, progress)
     fits.update({(order[0], second): f for second, f in with_winner.items()})
@@ -306,27 +311,30 @@ def _settle_parent(make_fit, parent, fits, rule, progress, max_refits=2):
         )
         refit.notes.extend(parent.notes)
         parent = refit
-        for name, old in list(fits.items()):
-            new = make_fit(old.extensions, parent)
+        olds = list(fits.items())
+        news = fit_all(make_fit, [(old.extensions, parent) for _, old in olds])
+        for (name, old), new in zip(olds, news, strict=True):
             fits[name] = new if new.log_post_map >= old.log_post_map else old
     return parent, fits
 
 
-def make_fitter(vehicle, observations, config, static_crush_mm, rng, n_starts=3):
-    """A ``make_fit(extensions, parent)`` closure for :func:`rank_mechanisms`.
+def fit_all(
+    make_fit: Callable[..., CandidateFit],
+    requests: Sequence[tuple[Sequence[str], CandidateFit]],
+    done: Callable[[int], None] = lambda _: None,
+) -> list[CandidateFit]:
+    """Fit every ``(extensions, parent)`` of ``requests``, in order.
 
-    The baseline (no parent) gets the multi-start least-squares regression;
-    candidates are warm-started from their parent's mode.
+    A :class:`~bayescrash.diagnosis.fitting.ModeFitter` fits them at once
+    (:meth:`~bayescrash.diagnosis.fitting.ModeFitter.many`, in parallel when it has
+    ``jobs``); any other ``make_fit`` callable one by one. ``done(i)`` is called as
+    request ``i`` is fitted, in order.
     """
-    from bayescrash.diagnosis.fitting import fit_from_parent
-    from bayescrash.inference.assembly import likelihood_and_space
-
-    def make_fit(extensions, parent=None):
-        lik, space = likelihood_and_space(
-            vehicle, observations, extensions, config, static_crush_mm
-        )
-        if parent is None:
-            return fit_map(lik, space, extensions, rng, n_starts)
-        return fit_from_parent(lik, space, extensions, parent)
-
-    return make_fit
+    many = getattr(make_fit, "many", None)
+    if many is not None:
+        return many(requests, done)
+    out = []
+    for i, (extensions, parent) in enumerate(requests):
+        out.append(make_fit(extensions, parent))
+        done(i)
+    return out

@@ -16,6 +16,7 @@ import numpy as np
 from bayescrash.diagnosis import checks
 from bayescrash.diagnosis.fitting import (
     CandidateFit,
+    ModeFitter,
     elpd_difference,
     sample_and_score,
 )
@@ -24,7 +25,6 @@ from bayescrash.diagnosis.ranking import (
     Ranking,
     log_bayes_factor,
     loglik_breakdown,
-    make_fitter,
     rank_mechanisms,
 )
 from bayescrash.diagnosis.scan import PHASE_NAMES, MismatchWindow, locate_mismatch
@@ -368,6 +368,7 @@ def diagnose_recording(
     progress: Callable[[str], None] = lambda _: None,
     pairs: bool = True,
     posterior: SamplerSettings = POSTERIOR_SETTINGS,
+    jobs: int = 1,
 ) -> Diagnosis:
     """Diagnose one recording (see the package docs, docs/diagnosis.md).
 
@@ -400,21 +401,35 @@ def diagnose_recording(
         ``--short-final`` passes the scoring caps
         (:data:`~bayescrash.diagnosis.fitting.SCORING_SETTINGS`), ``diagnose
         --final-steps`` a longer cap.
+    jobs : int
+        Processes that fit the candidates and the pairs at their modes (the same
+        verdict and figures for any number; ``diagnose`` uses every core, the fleet
+        runner and the concealed study one per recording).
     """
     with single_threaded_blas():  # small matrices: threads only contend
         return _diagnose(
-            recording, channels, seed, rule, candidates, window, config, progress, pairs, posterior
+            recording,
+            channels,
+            seed,
+            rule,
+            candidates,
+            window,
+            config,
+            progress,
+            pairs,
+            posterior,
+            jobs,
         )
 
 
 def _diagnose(
-    recording, channels, seed, rule, candidates, window, config, progress, pairs, posterior
+    recording, channels, seed, rule, candidates, window, config, progress, pairs, posterior, jobs
 ) -> Diagnosis:
     start = time.perf_counter()
     rule = rule or DecisionRule()
     candidates = candidate_names() if candidates is None else tuple(candidates)
     rng = np.random.default_rng(seed)
-    rec, make_fit, crush = recording_fitter(recording, channels, window, config, rng)
+    rec, make_fit, crush = recording_fitter(recording, channels, window, config, rng, jobs)
     ranking = rank_mechanisms(
         make_fit, candidates, rng, rule, pairs=pairs, progress=progress, baseline_settings=posterior
     )
@@ -462,17 +477,19 @@ def recording_fitter(
     window: Sequence[float] | None,
     config: LikelihoodConfig | None,
     rng: np.random.Generator,
-) -> tuple[Recording, Callable, np.ndarray | None]:
+    jobs: int = 1,
+) -> tuple[Recording, ModeFitter, np.ndarray | None]:
     """The recording, the diagnosis' ``make_fit`` on it, and its static crush (mm) if any.
 
     Every model is scored on the measured static crush too (an elastic one predicts
-    none). ``rng`` drives the baseline's multi-start least squares.
+    none). ``rng`` drives the baseline's multi-start least squares; ``jobs`` processes
+    fit the candidates and pairs (:class:`~bayescrash.diagnosis.fitting.ModeFitter`).
     """
     rec = load_for_channels(recording, channels)
     obs = observations_from_recording(rec, channels, window or diagnosis_window(rec, channels))
     vehicle = Vehicle.from_metadata(rec.metadata)
     crush = rec.metadata.static_crush_mm if np.size(rec.metadata.static_crush_mm) else None
-    make_fit = make_fitter(vehicle, obs, config or LikelihoodConfig(), crush, rng)
+    make_fit = ModeFitter(vehicle, obs, config or LikelihoodConfig(), crush, rng, jobs=jobs)
     return rec, make_fit, crush
 
 

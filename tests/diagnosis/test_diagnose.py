@@ -210,6 +210,8 @@ def test_cli_bad_input(tmp_path, capsys):
     bad = tmp_path / "bad.csv"
     bad.write_text("time_s,accel_mps2\n0,1\n")
     assert main([str(bad)]) == 2  # no sidecar
+    assert main([str(bad), "--jobs", "0"]) == 2
+    assert "--jobs must be at least 1" in capsys.readouterr().err
     assert main(["--help"]) == 0
     assert "examples" in capsys.readouterr().out
 
@@ -357,3 +359,31 @@ def test_a_truthsim_rate_effect_is_named_quadratic_damping(tmp_path):
     assert d["verdict"] == "quadratic_damping" and d["extensions"][0] == "rate_hardening"
     bf = {c["extension"]: c["delta_log_evidence"] for c in d["candidates"]}
     assert bf["rate_hardening"] > bf["time_offset"] + 2.0 and bf["quadratic_damping"] < 2.0
+
+
+def test_fits_in_worker_processes_equal_the_fits_in_this_one():
+    """ModeFitter.many with 2 processes gives the serial modes and evidences, bit for bit
+    (each fit is deterministic; the workers are forks of this process)."""
+    from bayescrash.diagnosis.run import recording_fitter
+
+    model = CrashModel(Vehicle(400.0, 1200.0, 15.6), ["contact_separation"])
+    rec = synthetic_recording(
+        model, BASE, np.random.default_rng(5), masses=("m2",), noise_fraction=0.03, n_samples=2000
+    )
+    _, serial, _ = recording_fitter(rec, None, None, None, np.random.default_rng(0), jobs=1)
+    _, parallel, _ = recording_fitter(rec, None, None, None, np.random.default_rng(0), jobs=2)
+    base = serial((), None)
+    requests = [((name,), base) for name in ("contact_separation", "time_offset", "sensor_filter")]
+    one, two = serial.many(requests), parallel.many(requests)
+    for a, b in zip(one, two, strict=True):
+        assert a.extensions == b.extensions and b.likelihood is not a.likelihood
+        np.testing.assert_array_equal(a.u_map, b.u_map)
+        assert (a.log_post_map, a.loglik_map, a.log_evidence) == (
+            b.log_post_map,
+            b.loglik_map,
+            b.log_evidence,
+        )
+        assert a.notes == b.notes
+    # the parent's own process refits them alike: the likelihood it rebuilt is the same
+    assert float(two[0].likelihood.loglike(two[0].theta_map[None, :])[0]) == one[0].loglik_map
+    assert one[0].log_evidence - base.log_evidence > 2.0  # the generating mechanism clears
