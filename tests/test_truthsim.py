@@ -221,5 +221,56 @@ def test_committed_first_case_reproduces(tmp_path: Path, kind: str, name: str) -
         pytest.skip(f"{committed} not generated")
     generate(kind, 2026, tmp_path, limit=1, verbose=False)
     for suffix in (".csv", ".json", ".truth.json"):
-        new = (tmp_path / f"{name}{suffix}").read_bytes()
-        assert new == (committed / f"{name}{suffix}").read_bytes(), f"{name}{suffix}"
+        new, old = (tmp_path / f"{name}{suffix}"), (committed / f"{name}{suffix}")
+        if new.read_bytes() != old.read_bytes():
+            _assert_same_numbers(new, old)
+
+
+#: Largest difference, relative to each quantity's largest magnitude, between a case
+#: regenerated on another numpy/scipy build and the committed one: the adaptive DOP853
+#: integrator (rtol 1e-7) may take other steps when a library's last digits differ.
+REGENERATED_RTOL = 1e-5
+#: Largest share of a recorded channel's samples whose ADC code may differ (by one
+#: step): where the signal sits within round-off of half a step, the code flips.
+REGENERATED_FLIPS = 0.005
+
+
+def _assert_same_numbers(new: Path, old: Path) -> None:
+    """Not the same bytes: the same case to the integrator's tolerance, or fail.
+
+    Bit identity is promised on one platform only (docs/truth_simulator.md, the
+    determinism paragraph): on 2026-12-22 (numpy 2.4, scipy 1.17) cal_000 came out
+    with 4 of its 3,500 body samples one ADC step (0.0305 g) apart and its barrier
+    force within 1e-5 of its peak. A changed seed, parameter or generator moves far
+    more than that.
+    """
+    if new.suffix == ".csv":
+        a, b = (np.loadtxt(p, delimiter=",", skiprows=1) for p in (new, old))
+        assert a.shape == b.shape, new.name
+        np.testing.assert_array_equal(a[:, 0], b[:, 0])  # the time axis
+        for col in range(1, a.shape[1]):
+            step = np.diff(np.unique(b[:, col])).min()  # one ADC code
+            differ = a[:, col] != b[:, col]
+            assert differ.mean() <= REGENERATED_FLIPS, (new.name, col, int(differ.sum()))
+            assert np.abs(a[differ, col] - b[differ, col]).max(initial=0.0) <= 1.01 * step
+        return
+
+    def walk(x, y, where):
+        if isinstance(y, dict):
+            assert isinstance(x, dict) and x.keys() == y.keys(), where
+            for key in y:
+                walk(x[key], y[key], f"{where}.{key}")
+        elif isinstance(y, list) and y and all(isinstance(v, (int, float)) for v in y):
+            xa, ya = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+            scale = max(np.abs(ya).max(), 1e-300)
+            np.testing.assert_allclose(xa, ya, rtol=0, atol=REGENERATED_RTOL * scale, err_msg=where)
+        elif isinstance(y, list):
+            assert isinstance(x, list) and len(x) == len(y), where
+            for i, (u, v) in enumerate(zip(x, y, strict=True)):
+                walk(u, v, f"{where}[{i}]")
+        elif isinstance(y, float):
+            assert x == pytest.approx(y, rel=REGENERATED_RTOL, abs=1e-12), where
+        else:
+            assert x == y, where
+
+    walk(json.loads(new.read_text()), json.loads(old.read_text()), new.name)
