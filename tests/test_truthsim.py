@@ -244,6 +244,23 @@ def _assert_same_numbers(new: Path, old: Path) -> None:
     force within 1e-5 of its peak. A changed seed, parameter or generator moves far
     more than that.
     """
+    if new.name == "truth_index.csv":  # text and rounded derived numbers, one row a case
+        rows = [list(csv.DictReader(p.open())) for p in (new, old)]
+        assert len(rows[0]) == len(rows[1]), new.name
+        for x, y in zip(*rows, strict=True):
+            assert x.keys() == y.keys(), new.name
+            for key, value in y.items():
+                try:
+                    expected = float(value)
+                except ValueError:
+                    assert x[key] == value, (y["name"], key)
+                    continue
+                # printed to 4-5 significant digits: the last one may round the other way
+                assert float(x[key]) == pytest.approx(expected, rel=1e-3, abs=1e-4), (
+                    y["name"],
+                    key,
+                )
+        return
     if new.suffix == ".csv":
         a, b = (np.loadtxt(p, delimiter=",", skiprows=1) for p in (new, old))
         assert a.shape == b.shape, new.name

@@ -1,4 +1,8 @@
-"""Slow: regenerate the committed concealed set from a clean clone and compare bytes."""
+"""Slow: regenerate the committed concealed set from a clean clone and compare it.
+
+Byte for byte, or on another numpy/scipy build the same numbers to the integrator's
+tolerance (``test_truthsim._assert_same_numbers``).
+"""
 
 from __future__ import annotations
 
@@ -8,6 +12,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from test_truthsim import _assert_same_numbers
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMITTED = ROOT / "data" / "truth" / "concealed"
@@ -29,4 +34,6 @@ def test_regenerate_concealed_from_clean_clone(tmp_path: Path) -> None:
     committed = sorted(p.name for p in COMMITTED.iterdir() if p.name != "README.md")
     assert sorted(p.name for p in out.iterdir()) == committed
     for name in committed:
-        assert (out / name).read_bytes() == (COMMITTED / name).read_bytes(), name
+        if (out / name).read_bytes() != (COMMITTED / name).read_bytes():
+            # another numpy/scipy build: the same numbers to the integrator's tolerance
+            _assert_same_numbers(out / name, COMMITTED / name)
