@@ -367,14 +367,17 @@ class ModeFitter:
         """Fit every ``(extensions, parent)`` of ``requests`` (parents not None), in order.
 
         ``done(i)`` is called as request ``i`` is fitted, in order (progress messages).
+        Where processes cannot be forked (Windows), they are fitted in this one.
         """
-        if self.jobs == 1 or len(requests) < 2:
+        import multiprocessing
+
+        forks = "fork" in multiprocessing.get_all_start_methods()
+        if self.jobs == 1 or len(requests) < 2 or not forks:
             out = []
             for i, (extensions, parent) in enumerate(requests):
                 out.append(self(extensions, parent))
                 done(i)
             return out
-        import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
         tasks = [(tuple(e), mode_by_name(p)) for e, p in requests]

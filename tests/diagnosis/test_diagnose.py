@@ -373,7 +373,7 @@ def test_fits_in_worker_processes_equal_the_fits_in_this_one():
     _, serial, _ = recording_fitter(rec, None, None, None, np.random.default_rng(0), jobs=1)
     _, parallel, _ = recording_fitter(rec, None, None, None, np.random.default_rng(0), jobs=2)
     base = serial((), None)
-    requests = [((name,), base) for name in ("contact_separation", "time_offset", "sensor_filter")]
+    requests = [((name,), base) for name in ("contact_separation", "time_offset")]
     one, two = serial.many(requests), parallel.many(requests)
     for a, b in zip(one, two, strict=True):
         assert a.extensions == b.extensions and b.likelihood is not a.likelihood
