@@ -15,9 +15,11 @@ from bayescrash.cli import runner
 from bayescrash.cli.options import (
     add_channel_option,
     add_evidence_options,
+    add_jobs_option,
     add_mass_option,
     add_recording_argument,
     add_resume_option,
+    jobs,
     likelihood_config,
     with_masses,
 )
@@ -113,6 +115,7 @@ def build_parser() -> argparse.ArgumentParser:
         "so the result stays a function of seed and step count",
     )
     p.add_argument("--walkers", type=int, default=None, help="emcee walkers (max(32, 4 n_dim))")
+    add_jobs_option(p, "share the walkers of the MCMC run")
     add_mass_option(p)
     add_evidence_options(p)
     p.add_argument(
@@ -163,6 +166,7 @@ def execute(args: argparse.Namespace, parser=None) -> int:
         min_steps=base.min_steps,
         max_steps=args.max_steps or base.max_steps,
         max_wall_s=args.max_wall or base.max_wall_s,
+        jobs=jobs(args),
     )
     from bayescrash.cli.resume import discard_checkpoint, open_checkpoint
 

@@ -17,9 +17,10 @@ from bayescrash.cli import runner
 from bayescrash.cli.options import (
     add_channel_option,
     add_evidence_options,
+    add_jobs_option,
     add_recording_argument,
+    jobs,
     likelihood_config,
-    usable_cores,
 )
 from bayescrash.errors import BayescrashInputError
 
@@ -67,14 +68,10 @@ def build_parser() -> argparse.ArgumentParser:
         "cap (the verdict does not depend on it, the intervals do): v10146 converges at "
         "4,400 steps",
     )
-    parser.add_argument(
-        "--jobs",
-        type=int,
-        default=None,
-        metavar="N",
-        help="processes that fit the candidates and the pairs of mechanisms at their modes "
-        f"(default: every core this process may use, {usable_cores()} here); the verdict "
-        "and every figure are the same for any N",
+    add_jobs_option(
+        parser,
+        "fit the candidates and the pairs of mechanisms at their modes and share the "
+        "walkers of each MCMC run",
     )
     add_evidence_options(parser)
     parser.add_argument("--no-report", action="store_true", help="write only diagnosis.json")
@@ -106,9 +103,7 @@ def execute(args: argparse.Namespace, parser=None) -> int:
     if not path.exists():
         raise BayescrashInputError(f"recording not found: {path}")
     caps = {} if args.final_steps is None else {"posterior": final_caps(args.final_steps)}
-    jobs = usable_cores() if args.jobs is None else args.jobs
-    if jobs < 1:
-        raise BayescrashInputError(f"--jobs must be at least 1, got {args.jobs}")
+    n_jobs = jobs(args)
     folder = runner.output(out, args, [path])
     result = diagnose_recording(
         path,
@@ -116,7 +111,7 @@ def execute(args: argparse.Namespace, parser=None) -> int:
         seed=args.seed,
         config=likelihood_config(args),
         progress=runner.progress,
-        jobs=jobs,
+        jobs=n_jobs,
         **caps,
     )
     summary = to_jsonable(result.to_json())

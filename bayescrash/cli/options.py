@@ -46,7 +46,7 @@ def add_resume_option(parser: argparse.ArgumentParser) -> None:
         "--out DIR (written at every sampler chunk, deleted after a successful save); the "
         "result equals "
         "an uninterrupted run's with the same seed, sample for sample. Give the same "
-        "recording and options (--max-wall, --no-figures and --strict may differ); a "
+        "recording and options (--max-wall, --jobs, --no-figures and --strict may differ); a "
         "checkpoint of another problem is refused (exit status 2); without a checkpoint "
         "the run starts from scratch with a notice. Without --resume a leftover checkpoint "
         "is discarded",
@@ -182,6 +182,34 @@ def check_option_ranges(args: argparse.Namespace) -> None:
     out = getattr(args, "out", None)
     if out is not None:
         check_out_dir(out)
+
+
+def add_jobs_option(parser: argparse.ArgumentParser, shares: str) -> None:
+    """``--jobs N``: processes for one run (default :func:`usable_cores`); see :func:`jobs`."""
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        metavar="N",
+        help=f"processes that {shares} (default: every core this process may use, "
+        f"{usable_cores()} here); the results are the same for any N",
+    )
+
+
+def jobs(args: argparse.Namespace) -> int:
+    """The ``--jobs`` of ``args`` (default every usable core).
+
+    Raises
+    ------
+    BayescrashInputError
+        When it is less than 1.
+    """
+    from bayescrash.errors import BayescrashInputError
+
+    n = usable_cores() if args.jobs is None else args.jobs
+    if n < 1:
+        raise BayescrashInputError(f"--jobs must be at least 1, got {args.jobs}")
+    return n
 
 
 def usable_cores() -> int:

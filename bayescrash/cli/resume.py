@@ -25,7 +25,18 @@ from bayescrash.inference.checkpoint import Checkpoint, problem_key
 PROBLEM = "problem.json"
 #: Options that do not change the chain (where it goes, what is drawn, how it is checked).
 NOT_IN_KEY = frozenset(
-    {"out", "resume", "no_figures", "strict", "max_wall", "recording", "study", "set_dir", "_argv"}
+    {
+        "out",
+        "resume",
+        "no_figures",
+        "strict",
+        "max_wall",
+        "jobs",
+        "recording",
+        "study",
+        "set_dir",
+        "_argv",
+    }
 )
 
 

@@ -20,6 +20,7 @@ from bayescrash.inference.convergence import assess_convergence
 from bayescrash.inference.designs import ParameterSpace
 from bayescrash.inference.likelihood import CrashLikelihood, LogPosterior
 from bayescrash.inference.lsq import fit_least_squares
+from bayescrash.inference.parallel import fork_available
 from bayescrash.inference.sampler import ChainResult, SamplerSettings, run_ensemble
 
 #: Sampler caps of a candidate's scoring run (posterior draws for LOO only). Runs are
@@ -371,13 +372,8 @@ class ModeFitter:
         """
         import multiprocessing
 
-        forks = "fork" in multiprocessing.get_all_start_methods()
-        if self.jobs == 1 or len(requests) < 2 or not forks:
-            out = []
-            for i, (extensions, parent) in enumerate(requests):
-                out.append(self(extensions, parent))
-                done(i)
-            return out
+        if self.jobs == 1 or len(requests) < 2 or not fork_available():
+            return fit_in_order(self, requests, done)
         from concurrent.futures import ProcessPoolExecutor
 
         tasks = [(tuple(e), mode_by_name(p)) for e, p in requests]
@@ -407,6 +403,19 @@ class ModeFitter:
                 )
                 done(i)
         return out
+
+
+def fit_in_order(
+    make_fit: Callable[..., CandidateFit],
+    requests: Sequence[tuple[Sequence[str], CandidateFit | None]],
+    done: Callable[[int], None] = lambda _: None,
+) -> list[CandidateFit]:
+    """``make_fit(extensions, parent)`` for every request, one by one, calling ``done(i)``."""
+    out = []
+    for i, (extensions, parent) in enumerate(requests):
+        out.append(make_fit(extensions, parent))
+        done(i)
+    return out
 
 
 _WORKER_FITTER: ModeFitter | None = None

@@ -17,6 +17,7 @@ from bayescrash.diagnosis.fitting import (
     CandidateFit,
     elpd_difference,
     evidence_breakdown,
+    fit_in_order,
     sample_and_score,
 )
 from bayescrash.inference.sampler import SamplerSettings
@@ -210,8 +211,9 @@ def rank_mechanisms(
         Sampler caps of the baseline's run when the verdict is ``none`` (it is then
         the reported model; default :data:`SCORING_SETTINGS`).
     reference_settings : SamplerSettings
-        Sampler caps of the baseline's run when a mechanism is named: it is then only
-        the "before" reference of the checks, ratings and ELPD difference.
+        Sampler caps of the baseline's run when a mechanism is named (it is then only
+        the "before" reference of the checks, ratings and ELPD difference), and of the
+        leading candidates' runs scored for the report when none is.
 
     Notes
     -----
@@ -228,7 +230,7 @@ def rank_mechanisms(
         order = sorted(screened, key=lambda n: -log_bayes_factor(screened[n], base))
         for name in order[:n_scored]:
             progress(f"scoring {name} out of sample (MCMC + PSIS-LOO)")
-            sample_and_score(screened[name], rng)
+            sample_and_score(screened[name], rng, reference_settings)
         ranking.comparisons[0] = _comparison(1, screened[order[0]], base, rule)
     return ranking
 
@@ -333,8 +335,4 @@ def fit_all(
     many = getattr(make_fit, "many", None)
     if many is not None:
         return many(requests, done)
-    out = []
-    for i, (extensions, parent) in enumerate(requests):
-        out.append(make_fit(extensions, parent))
-        done(i)
-    return out
+    return fit_in_order(make_fit, requests, done)

@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from bayescrash.diagnosis import checks
 from bayescrash.diagnosis.fitting import (
+    SCORING_SETTINGS,
     CandidateFit,
     ModeFitter,
     elpd_difference,
@@ -402,9 +403,10 @@ def diagnose_recording(
         (:data:`~bayescrash.diagnosis.fitting.SCORING_SETTINGS`), ``diagnose
         --final-steps`` a longer cap.
     jobs : int
-        Processes that fit the candidates and the pairs at their modes (the same
-        verdict and figures for any number; ``diagnose`` uses every core, the fleet
-        runner and the concealed study one per recording).
+        Processes that fit the candidates and the pairs at their modes and share the
+        walkers of every MCMC run (the same verdict and figures for any number;
+        ``diagnose`` uses every core, the fleet runner and the concealed study one per
+        recording).
     """
     with single_threaded_blas():  # small matrices: threads only contend
         return _diagnose(
@@ -430,8 +432,16 @@ def _diagnose(
     candidates = candidate_names() if candidates is None else tuple(candidates)
     rng = np.random.default_rng(seed)
     rec, make_fit, crush = recording_fitter(recording, channels, window, config, rng, jobs)
+    posterior = replace(posterior, jobs=jobs)
     ranking = rank_mechanisms(
-        make_fit, candidates, rng, rule, pairs=pairs, progress=progress, baseline_settings=posterior
+        make_fit,
+        candidates,
+        rng,
+        rule,
+        pairs=pairs,
+        progress=progress,
+        baseline_settings=posterior,
+        reference_settings=replace(SCORING_SETTINGS, jobs=jobs),
     )
     if ranking.final is not ranking.baseline:
         progress(f"sampling the posterior of {ranking.final.label} (MCMC + PSIS-LOO)")

@@ -30,6 +30,7 @@ from bayescrash.inference.checkpoint import (
     save_state,
 )
 from bayescrash.inference.convergence import RULE, ConvergenceRule, chain_stats
+from bayescrash.inference.parallel import SplitDensity
 
 #: Named emcee move mixtures.
 MOVES = {
@@ -66,6 +67,10 @@ class SamplerSettings:
     moves : str
         ``"de"`` (differential evolution 80 % + snooker 20 %, the default: shorter
         autocorrelation times on these posteriors) or ``"stretch"`` (emcee's default).
+    jobs : int
+        Processes that share each batch of walkers' densities, this one included
+        (:class:`~bayescrash.inference.parallel.SplitDensity`). The chain is the same
+        for any ``jobs``; only the wall time changes.
     """
 
     n_walkers: int | None = None
@@ -78,10 +83,13 @@ class SamplerSettings:
     init_scale: float = 1e-3
     progress: bool | None = None
     moves: str = "de"
+    jobs: int = 1
 
     def __post_init__(self) -> None:
         if self.chunk < 1 or self.max_steps < 2 or self.min_steps < 1:
             raise InvalidParameterError("chunk, min_steps and max_steps must be positive")
+        if self.jobs < 1:
+            raise InvalidParameterError(f"jobs must be at least 1, got {self.jobs}")
         if self.moves not in MOVES:
             raise InvalidParameterError(f"moves must be one of {sorted(MOVES)}, got {self.moves!r}")
         if self.n_walkers is not None and self.n_walkers < 4:
@@ -290,10 +298,11 @@ def _settled(sampler, tau, tau_old, settings: SamplerSettings) -> bool:
 def _run_key(checkpoint: Checkpoint, settings: SamplerSettings, n_walkers: int, u0, rng) -> str:
     """The caller's problem key plus everything the sampler itself depends on.
 
-    The wall-clock cap and the progress bar do not change the chain, so they are left out
-    (a resumed run may take another ``--max-wall``).
+    The wall-clock cap, the progress bar and the number of processes do not change the
+    chain, so they are left out (a resumed run may take another ``--max-wall``).
     """
-    fields = {k: v for k, v in vars(settings).items() if k not in ("progress", "max_wall_s")}
+    ignored = ("progress", "max_wall_s", "jobs")
+    fields = {k: v for k, v in vars(settings).items() if k not in ignored}
     return problem_key(
         checkpoint.key, fields, n_walkers, np.asarray(u0, dtype=float), rng.bit_generator.state
     )
@@ -354,6 +363,11 @@ def run_ensemble(
         ``checkpoint.resume`` and the file belongs to another problem or is unreadable.
     """
     settings = settings or SamplerSettings()
+    with SplitDensity(log_prob, settings.jobs) as density:
+        return _run_ensemble(density, u0, rng, settings, bounds, fallback, checkpoint)
+
+
+def _run_ensemble(log_prob, u0, rng, settings, bounds, fallback, checkpoint) -> ChainResult:
     n_dim = int(np.size(u0))
     n_walkers = settings.walkers(n_dim)
     key, saved = "", None

@@ -103,11 +103,16 @@ def plot_pair(result, ax=None):
 
 
 def plot_trace(result, ax=None):
-    """Trace plots (walkers as chains) of every sampled parameter."""
+    """Trace plots of every sampled parameter: one line per walker, one pooled density.
+
+    The walkers of one ensemble are not independent chains, so their draws are pooled
+    into one density per parameter (one KDE per walker hid the shape behind dozens of
+    curves and took most of a report's drawing time).
+    """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         axes = az.plot_trace(
-            result.idata, var_names=list(result.space.names), compact=True, axes=ax
+            result.idata, var_names=list(result.space.names), compact=True, combined=True, axes=ax
         )
     return np.ravel(axes)[0].figure
 

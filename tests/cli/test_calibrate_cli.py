@@ -47,6 +47,10 @@ def test_cli_on_synthetic_csv(csv_path, tmp_path, capsys):
             "--channel",
             "m2:m2",
             "--quick",
+            "--max-steps",
+            "400",
+            "--jobs",
+            "2",
             "--out",
             str(out),
             "--seed",
@@ -86,6 +90,7 @@ def test_cli_on_synthetic_csv(csv_path, tmp_path, capsys):
         (["{csv}", "--cfc", "abc"], "CFC"),
         (["{csv}", "--m1-kg", "0"], "strictly between 0 and the test mass"),
         (["{csv}", "--m1-kg", "1e6"], "strictly between 0 and the test mass"),
+        (["{csv}", "--jobs", "0"], "--jobs must be at least 1"),
         (["{csv}", "--bogus"], ""),
     ],
 )
