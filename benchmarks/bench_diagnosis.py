@@ -66,7 +66,7 @@ def reference_s(n: int = 300) -> float:
 
 
 def one(path: Path, jobs: int) -> dict:
-    """Diagnose one recording with ``jobs`` fitting processes; per-stage wall times."""
+    """Diagnose one recording with ``jobs`` processes (fits, walkers); stage wall times."""
     from bayescrash.diagnosis.run import diagnose_recording
 
     stamps: list[tuple[float, str]] = []
@@ -107,8 +107,8 @@ def main() -> None:
         "--jobs",
         type=int,
         default=usable_cores(),
-        help="processes that fit the candidates and pairs, as `diagnose --jobs` "
-        "(default: every usable core, as the command)",
+        help="processes that fit the candidates and pairs and share the walkers, as "
+        "`diagnose --jobs` (default: every usable core, as the command)",
     )
     args = parser.parse_args()
     if args.cold:
@@ -144,7 +144,7 @@ def main() -> None:
         "diagnosis",
         f"`bench_diagnosis.py`: median of {len(runs)} diagnoses ({names}; baseline + "
         f"{len(candidate_names())} candidate forms + pairs + final run; "
-        f"{args.jobs} fitting process{'es' if args.jobs > 1 else ''})",
+        f"{args.jobs} process{'es' if args.jobs > 1 else ''})",
         f"{median:.0f} s",
         reference=f"300 solve_ivp RK45 solutions of the paper's model: {ref:.2f} s",
         ratio=f"{median / ref:.1f} x the reference",
