@@ -7,10 +7,10 @@ sidecar and scores the verdicts against them (docs/diagnosis.md).
 from __future__ import annotations
 
 import argparse
-import os
 from pathlib import Path
 
 from bayescrash.cli import runner
+from bayescrash.cli.options import add_jobs_option, jobs
 from bayescrash.diagnosis.concealed import CHANNEL_SELECTIONS
 
 #: The study name that selects this command under ``bayescrash study``.
@@ -19,11 +19,12 @@ NAME = "concealed"
 DEFAULT_SET = Path("data") / "concealed"
 
 
+#: What ``--jobs`` does in the concealed study.
+JOBS_HELP = "diagnose the recordings side by side, one recording each"
+
+
 def add_options(group) -> None:
     """Options of the concealed study (shared with ``bayescrash study concealed``)."""
-    group.add_argument(
-        "--jobs", type=int, default=min(2, os.cpu_count() or 1), help="worker processes"
-    )
     group.add_argument("--limit", type=int, default=None, help="only the first N recordings")
     group.add_argument(
         "--first-step-only",
@@ -59,6 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", type=Path, default=None, help="output folder (reports/concealed)")
     p.add_argument("--seed", type=int, default=0, help="random seed (0)")
+    add_jobs_option(p, JOBS_HELP)
     add_options(p)
     return p
 
@@ -75,7 +77,7 @@ def execute(args, parser=None) -> int:
         set_dir,
         folder.stage,
         args.seed,
-        args.jobs,
+        jobs(args),
         args.limit,
         pairs=not args.first_step_only,
         posterior=SCORING_SETTINGS if (args.first_step_only or args.short_final) else None,

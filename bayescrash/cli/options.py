@@ -197,19 +197,11 @@ def add_jobs_option(parser: argparse.ArgumentParser, shares: str) -> None:
 
 
 def jobs(args: argparse.Namespace) -> int:
-    """The ``--jobs`` of ``args`` (default every usable core).
+    """The ``--jobs`` of ``args``, default every usable core.
 
-    Raises
-    ------
-    BayescrashInputError
-        When it is less than 1.
+    Its range is checked by :func:`check_option_ranges` before the command runs.
     """
-    from bayescrash.errors import BayescrashInputError
-
-    n = usable_cores() if args.jobs is None else args.jobs
-    if n < 1:
-        raise BayescrashInputError(f"--jobs must be at least 1, got {args.jobs}")
-    return n
+    return usable_cores() if args.jobs is None else args.jobs
 
 
 def usable_cores() -> int:

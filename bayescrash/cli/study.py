@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from bayescrash.cli import concealed, runner
-from bayescrash.cli.options import add_resume_option
+from bayescrash.cli.options import add_jobs_option, add_resume_option, jobs
 
 EPILOG = textwrap.dedent(
     """\
@@ -95,6 +95,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="short sampler runs and fewer draws (marked QUICK in the report)",
     )
     add_resume_option(p)
+    add_jobs_option(
+        p,
+        "share the walkers of each calibration (a design study, the paper) or "
+        f"{concealed.JOBS_HELP} (`{concealed.NAME}`)",
+    )
     concealed.add_options(p.add_argument_group("concealed study options"))
     return p
 
@@ -106,12 +111,13 @@ def _spec(args, parser):
         parser.error("give a study NAME or --study FILE, not both")
     if not args.study and not args.name:
         parser.error("which study? e.g. `python -m bayescrash.study damping` (see --help)")
+    from dataclasses import replace
+
     spec = load_study(args.study if args.study else study_path(args.name))
     if args.recording is not None:
-        from dataclasses import replace
-
         spec = replace(spec, recording=args.recording.expanduser().resolve())
-    return spec
+    # how many processes share the walkers is the machine's, not the study file's
+    return replace(spec, sampler={**spec.sampler, "jobs": jobs(args)})
 
 
 def execute(args, parser) -> int:

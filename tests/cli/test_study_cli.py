@@ -68,6 +68,19 @@ def test_usage_errors_exit_2(capsys):
     assert main(["damping", "--seed", "x"]) == 2
 
 
+def test_jobs_reach_every_calibration_of_a_study_and_below_one_exit_2(capsys):
+    from bayescrash.cli.study import _spec, build_parser
+    from bayescrash.study.calibration_adapter import _settings
+
+    parser = build_parser()
+    spec = _spec(parser.parse_args(["damping", "--jobs", "3"]), parser)
+    assert spec.sampler["jobs"] == 3
+    assert _settings(spec.sampler, quick=True).jobs == 3
+    assert _settings(spec.sampler, quick=False).jobs == 3
+    assert main(["damping", "--jobs", "0"]) == 2
+    assert "--jobs must be at least 1" in capsys.readouterr().err
+
+
 def test_help_teaches_with_examples(capsys):
     assert main(["--help"]) == 0
     text = capsys.readouterr().out
