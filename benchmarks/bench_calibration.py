@@ -11,7 +11,10 @@ point; its ESS comes from ``arviz.ess`` on the second half of its chains.
 Uses the bundled default recording when it exists, else a synthetic recording with
 known truth. Targets: converged in < 60 s; >= 50x the reference's ESS per second.
 
-    python benchmarks/bench_calibration.py [--naive-seconds 60]
+    python benchmarks/bench_calibration.py [--naive-seconds 60] [--jobs N]
+
+``--jobs`` (default every usable core, as ``calibrate``'s command line) processes share
+the walkers of our run (docs/calibration.md#parallel-walkers); the reference runs in one.
 """
 
 from __future__ import annotations
@@ -25,9 +28,11 @@ import numpy as np
 from results_io import write_result
 from scipy.integrate import solve_ivp
 
+from bayescrash.cli.options import usable_cores
 from bayescrash.inference.calibrate import calibrate
 from bayescrash.inference.convergence import az
 from bayescrash.inference.designs import get_design
+from bayescrash.inference.sampler import SamplerSettings
 from bayescrash.inference.synthetic import synthetic_recording
 from bayescrash.model.crash_model import CrashModel
 from bayescrash.model.vehicle import Vehicle
@@ -110,11 +115,12 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--naive-seconds", type=float, default=60.0)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--jobs", type=int, default=usable_cores(), help="processes sharing our walkers")
     args = p.parse_args()
     rec, label = _recording()
     print(f"recording: {label}")
     t0 = time.perf_counter()
-    result = calibrate(rec, seed=args.seed)
+    result = calibrate(rec, seed=args.seed, sampler=SamplerSettings(jobs=args.jobs))
     wall = time.perf_counter() - t0
     s = result.summary
     ours = s["ess_bulk_min"] / wall
@@ -140,7 +146,7 @@ def main() -> None:
     write_result(
         "calibration",
         "`bench_calibration.py`: default calibration of the bundled recording to "
-        "R-hat < 1.01, ESS > 400",
+        f"R-hat < 1.01, ESS > 400 ({args.jobs} process{'es' if args.jobs > 1 else ''})",
         f"{wall:.1f} s, {ours:.0f} ESS/s",
         f"emcee + solve_ivp + independent-Gaussian likelihood: {naive['ess_per_s']:.2f} ESS/s",
         f"x{ratio:.0f}",
