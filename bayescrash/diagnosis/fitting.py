@@ -368,7 +368,8 @@ class ModeFitter:
         """Fit every ``(extensions, parent)`` of ``requests`` (parents not None), in order.
 
         ``done(i)`` is called as request ``i`` is fitted, in order (progress messages).
-        Where processes cannot be forked (Windows), they are fitted in this one.
+        Where processes cannot be forked (Windows, a daemonic worker process:
+        :func:`~bayescrash.inference.parallel.fork_available`), they are fitted in this one.
         """
         import multiprocessing
 

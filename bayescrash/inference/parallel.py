@@ -17,8 +17,13 @@ from bayescrash.errors import InvalidParameterError
 
 
 def fork_available() -> bool:
-    """Whether this platform can fork worker processes (not on Windows)."""
-    return "fork" in multiprocessing.get_all_start_methods()
+    """Whether this process can fork worker processes.
+
+    Not on Windows (no fork), and not in a daemonic process (a dask or multiprocessing
+    pool worker), which may not have children.
+    """
+    forks = "fork" in multiprocessing.get_all_start_methods()
+    return forks and not multiprocessing.current_process().daemon
 
 
 def _serve(conn, log_prob: Callable[[np.ndarray], np.ndarray]) -> None:
@@ -44,7 +49,8 @@ class SplitDensity:
     does not depend on which rows share its block, so the values, and any chain built
     on them, equal those of ``log_prob`` called on the whole batch (tested).
 
-    Where processes cannot be forked, or ``jobs`` is 1, it calls ``log_prob`` directly.
+    Where processes cannot be forked (:func:`fork_available`), or ``jobs`` is 1, it
+    calls ``log_prob`` directly.
 
     Parameters
     ----------

@@ -88,3 +88,21 @@ def test_real_posterior_values_do_not_depend_on_the_split(paper_vehicle, make_pu
     with SplitDensity(log_post, 2) as density:
         split = density(u)
     np.testing.assert_allclose(split, whole, rtol=1e-12, atol=0.0)
+
+
+def _split_in_a_daemon(queue) -> None:
+    x = np.random.default_rng(1).standard_normal((6, 3))
+    with SplitDensity(_pid, 2) as density:
+        queue.put((density.jobs, set(density(x).tolist()) == {float(os.getpid())}))
+
+
+def test_a_daemonic_process_which_may_not_fork_evaluates_in_itself():
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("fork")
+    queue = ctx.Queue()
+    proc = ctx.Process(target=_split_in_a_daemon, args=(queue,), daemon=True)
+    proc.start()
+    jobs, all_here = queue.get(timeout=60)
+    proc.join(timeout=10)
+    assert jobs == 1 and all_here
