@@ -17,7 +17,7 @@ from bayescrash.inference.designs import ParameterSpace
 from bayescrash.inference.noise import ChannelLayout, NoiseModel, get_noise_model
 from bayescrash.inference.noise.base import LOG_SQRT_2PI
 from bayescrash.inference.observations import Observation
-from bayescrash.inference.residuals import decimation_step, filter_operator
+from bayescrash.inference.residuals import decimation_step, filter_operator, filtered_functionals
 from bayescrash.model.crash_model import CrashModel
 from bayescrash.model.physics.base import ParameterSpec
 from bayescrash.signal import cfc_filter, parse_cfc
@@ -589,8 +589,12 @@ def _integrated_operator(
     Shape (n, pick.size): column j is the velocity change from ``start`` to
     ``start + pick[j]`` as a linear map of the n raw samples.
     """
-    full = filter_operator(n, dt, filters, start + np.arange(pick[-1] + 1))
-    return _cumtrapz(full, dt, axis=1)[:, pick]
+    weights = np.zeros((pick.size, n))  # the trapezoid rule from start to start + pick[j]
+    for j, k in enumerate(pick):
+        if k > 0:
+            weights[j, start : start + k + 1] = dt
+            weights[j, [start, start + k]] = 0.5 * dt
+    return filtered_functionals(n, dt, filters, weights)
 
 
 def precontact_autocovariance(obs: Observation) -> np.ndarray | None:

@@ -10,7 +10,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from bayescrash.signal import cfc_filter, parse_cfc
+from bayescrash.signal import cfc_filter_transpose, parse_cfc
 
 
 def decimation_step(dt: float, cfc: str | float | None, decimate_s: float | None = None) -> int:
@@ -46,12 +46,42 @@ def filter_operator(
     -------
     ndarray, shape (n, m)
     """
+    columns = np.asarray(columns, dtype=int)
+    units = np.zeros((columns.size, n))
+    units[np.arange(columns.size), columns] = 1.0
+    return filtered_functionals(n, dt, filters, units)
+
+
+def filtered_functionals(
+    n: int, dt: float, filters: Sequence[str | float | None], weights: np.ndarray
+) -> np.ndarray:
+    """Weighted sums of the filtered signal as linear maps of the raw one.
+
+    Column ``j`` of the result ``op`` gives ``weights[j] @ F x == x @ op[:, j]``, with
+    ``F = F_k ... F_1`` the filters' matrix; it is ``F_1.T ... F_k.T weights[j]``
+    (:func:`~bayescrash.signal.cfc_filter_transpose`), one pass per functional rather
+    than one per sample.
+
+    Parameters
+    ----------
+    n : int
+        Signal length.
+    dt : float
+        Sample interval (s).
+    filters : sequence of CFC classes
+        Applied in order (``None``/``"none"`` entries are skipped).
+    weights : ndarray, shape (m, n)
+
+    Returns
+    -------
+    ndarray, shape (n, m)
+    """
     active = [f for f in filters if parse_cfc(f) is not None]
-    op = np.empty((n, columns.size))
-    for start in range(0, n, 512):
-        rows = np.zeros((min(512, n - start), n))
-        rows[np.arange(rows.shape[0]), start + np.arange(rows.shape[0])] = 1.0
-        for f in active:
-            rows = cfc_filter(rows, dt, f)
-        op[start : start + rows.shape[0]] = rows[:, columns]
+    weights = np.asarray(weights, dtype=float)
+    op = np.empty((n, weights.shape[0]))
+    for start in range(0, weights.shape[0], 512):
+        rows = weights[start : start + 512]
+        for f in reversed(active):
+            rows = cfc_filter_transpose(rows, dt, f)
+        op[:, start : start + rows.shape[0]] = rows.T
     return op

@@ -9,6 +9,7 @@ from bayescrash.signal.cfc import (
     CFC_DESIGN_FACTOR,
     cfc_coefficients,
     cfc_filter,
+    cfc_filter_transpose,
     cfc_frequency_response,
     parse_cfc,
 )
@@ -49,6 +50,7 @@ __all__ = [
     "PulseMetrics",
     "cfc_coefficients",
     "cfc_filter",
+    "cfc_filter_transpose",
     "cfc_frequency_response",
     "clip_3ms",
     "delta_v",

@@ -19,6 +19,7 @@ __all__ = [
     "CFC_DESIGN_FACTOR",
     "cfc_coefficients",
     "cfc_filter",
+    "cfc_filter_transpose",
     "cfc_frequency_response",
     "parse_cfc",
 ]
@@ -170,6 +171,61 @@ def cfc_filter(
     elif not 0 <= int(padlen) < n:
         raise InvalidParameterError(f"padlen must be in [0, {n - 1}], got {padlen!r}")
     return filtfilt(b, a, arr, axis=-1, padtype="odd", padlen=int(padlen))
+
+
+def cfc_filter_transpose(g: ArrayLike, dt: float, cfc: str | float | None) -> np.ndarray:
+    """The transpose of :func:`cfc_filter` (default padding) applied to ``g``.
+
+    :func:`cfc_filter` is linear, ``y = F x`` with ``F`` of shape (n, n); this returns
+    ``F.T g``, so row ``j`` of ``F`` (how every input sample reaches output ``j``) costs
+    one pass instead of the ``n`` passes of filtering every unit impulse. Each step of
+    the zero-phase filter is transposed in reverse order: the crop, the backward and the
+    forward recursion (a causal recursion with zero initial state transposes into the
+    same recursion run backwards; the steady-state initial condition ``zi x[0]`` into a
+    term on the first sample) and the odd-reflection padding.
+
+    Parameters
+    ----------
+    g : array_like, shape (n,) or (m, n)
+    dt : float
+        Sample interval (s).
+    cfc : str, float or None
+        As :func:`cfc_filter` (None: the identity).
+
+    Returns
+    -------
+    numpy.ndarray, shape like ``g``
+    """
+    from scipy.signal import lfilter, lfilter_zi
+
+    dt = _check_dt(dt)
+    value = parse_cfc(cfc)
+    arr = np.atleast_2d(np.asarray(g, dtype=float))
+    if value is None:
+        return np.array(g, dtype=float, copy=True)
+    b, a = cfc_coefficients(dt, value)
+    n = arr.shape[-1]
+    p = _padlen(n, dt, float(value))
+    big = n + 2 * p
+    free = lfilter(b, a, np.zeros(big), zi=lfilter_zi(b, a))[0]  # response to zi alone
+
+    def recursion_t(v):  # transpose of the zero-state recursion, and of its zi x0 term
+        out = lfilter(b, a, v[:, ::-1], axis=-1)[:, ::-1]
+        out[:, 0] += v @ free
+        return out
+
+    padded = np.zeros((arr.shape[0], big))
+    padded[:, p : p + n] = arr
+    grad = recursion_t(padded[:, ::-1])  # the crop, the final reversal, the backward pass
+    grad = recursion_t(grad[:, ::-1])  # the reversal between the passes, the forward pass
+    out = grad[:, p : p + n].copy()
+    left, right = grad[:, :p], grad[:, p + n :]
+    k = np.arange(p)
+    out[:, 0] += 2.0 * left.sum(axis=1)  # ext[k] = 2 x0 - x[p - k]
+    out[:, p - k] -= left
+    out[:, -1] += 2.0 * right.sum(axis=1)  # ext[p + n + k] = 2 x[n-1] - x[n-2-k]
+    out[:, n - 2 - k] -= right
+    return out.reshape(np.shape(g))
 
 
 def cfc_frequency_response(f: ArrayLike, dt: float, cfc: str | float) -> np.ndarray:

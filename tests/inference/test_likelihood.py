@@ -69,6 +69,21 @@ def test_filter_operator_equals_filter_then_decimate():
     np.testing.assert_allclose(x @ op2, expected, atol=1e-12)
 
 
+def test_integrated_operator_equals_filter_then_trapezoid():
+    """The velocity operator against scipy's cumulative trapezoid of the filtered signal."""
+    from scipy.integrate import cumulative_trapezoid
+
+    from bayescrash.inference.likelihood import _integrated_operator
+
+    x = np.random.default_rng(3).standard_normal((2, 900))
+    start, pick = 120, np.array([0, 1, 40, 333, 779])
+    op = _integrated_operator(900, 1e-4, [180, 60], start, pick)
+    filtered = cfc_filter(cfc_filter(x, 1e-4, 180), 1e-4, 60)
+    expected = cumulative_trapezoid(filtered[:, start:], dx=1e-4, axis=1, initial=0.0)[:, pick]
+    np.testing.assert_allclose(x @ op, expected, rtol=0, atol=1e-14)
+    assert np.all(op[:, 0] == 0.0)  # no time, no velocity change
+
+
 def test_parameters_and_grid(likelihood):
     assert likelihood.parameter_names == (
         "k1",

@@ -19,6 +19,7 @@ from bayescrash.errors import BayescrashInputError, InvalidParameterError
 from bayescrash.signal import (
     cfc_coefficients,
     cfc_filter,
+    cfc_filter_transpose,
     cfc_frequency_response,
     parse_cfc,
 )
@@ -173,3 +174,26 @@ def test_bad_filter_arguments_raise_named_errors():
         cfc_frequency_response([-1.0], DT, 60)
     with pytest.raises(InvalidParameterError):
         cfc_filter(x, DT, 60, padlen=100)
+
+
+@pytest.mark.parametrize("n, cfc", [(3000, 60), (700, 180), (400, 1000), (40, 60), (7, 60)])
+def test_transpose_satisfies_the_dot_product_identity(n, cfc):
+    """<F x, g> = <x, F.T g> for the filter F, including padding as long as the signal."""
+    rng = np.random.default_rng(n)
+    x, g = rng.standard_normal((3, n)), rng.standard_normal((4, n))
+    lhs = cfc_filter(x, DT, cfc) @ g.T
+    rhs = x @ cfc_filter_transpose(g, DT, cfc).T
+    np.testing.assert_allclose(rhs, lhs, rtol=1e-11, atol=1e-12 * np.abs(lhs).max())
+    # a single signal keeps its shape; no filter is the identity
+    assert cfc_filter_transpose(g[0], DT, cfc).shape == (n,)
+    np.testing.assert_array_equal(cfc_filter_transpose(g, DT, None), g)
+
+
+def test_transpose_rows_are_the_rows_of_the_filter_matrix():
+    """Row j of F (every unit impulse filtered, column j kept) is F.T applied to e_j."""
+    n = 300
+    impulses = cfc_filter(np.eye(n), DT, 60)  # row i: F e_i, so impulses[i, j] = F[j, i]
+    units = np.eye(n)[[0, 17, 150, 299]]
+    np.testing.assert_allclose(
+        cfc_filter_transpose(units, DT, 60), impulses[:, [0, 17, 150, 299]].T, atol=1e-14
+    )
