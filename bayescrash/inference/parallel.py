@@ -46,8 +46,10 @@ class SplitDensity:
     A call splits its ``(n_rows, n_dim)`` argument into ``jobs`` consecutive blocks
     (``np.array_split``), evaluates the first in this process and the others in the
     workers, and returns the ``(n_rows,)`` values in the rows' order. A row's value
-    does not depend on which rows share its block, so the values, and any chain built
-    on them, equal those of ``log_prob`` called on the whole batch (tested).
+    does not depend on which rows share its block but for the last digits (BLAS kernels
+    that differ with a batch's size: within 1e-12 of the value on the crash
+    likelihoods), so a chain built on them is that of ``log_prob`` called on the whole
+    batch (tested).
 
     Where processes cannot be forked (:func:`fork_available`), or ``jobs`` is 1, it
     calls ``log_prob`` directly.

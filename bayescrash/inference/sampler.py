@@ -69,8 +69,9 @@ class SamplerSettings:
         autocorrelation times on these posteriors) or ``"stretch"`` (emcee's default).
     jobs : int
         Processes that share each batch of walkers' densities, this one included
-        (:class:`~bayescrash.inference.parallel.SplitDensity`). The chain is the same
-        for any ``jobs``; only the wall time changes.
+        (:class:`~bayescrash.inference.parallel.SplitDensity`). The densities agree to
+        the last digits for any ``jobs``, so the chain is the same; only the wall time
+        changes.
     """
 
     n_walkers: int | None = None

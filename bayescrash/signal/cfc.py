@@ -10,7 +10,7 @@ import re
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.signal import filtfilt
+from scipy.signal import filtfilt, lfilter, lfilter_zi
 
 from bayescrash.errors import InvalidParameterError
 from bayescrash.signal.kinematics import _as_signal, _check_dt
@@ -196,8 +196,6 @@ def cfc_filter_transpose(g: ArrayLike, dt: float, cfc: str | float | None) -> np
     -------
     numpy.ndarray, shape like ``g``
     """
-    from scipy.signal import lfilter, lfilter_zi
-
     dt = _check_dt(dt)
     value = parse_cfc(cfc)
     arr = np.atleast_2d(np.asarray(g, dtype=float))
