@@ -229,10 +229,15 @@ def test_committed_first_case_reproduces(tmp_path: Path, kind: str, name: str) -
 #: Largest difference, relative to each quantity's largest magnitude, between a case
 #: regenerated on another numpy/scipy build and the committed one: the adaptive DOP853
 #: integrator (rtol 1e-7) may take other steps when a library's last digits differ.
-REGENERATED_RTOL = 1e-5
+#: Measured on numpy 2.4.6 / scipy 1.17.1 (2026-12-22), the whole concealed set: at
+#: most 6.2e-5 (tc_016, plastic unloading and contact separation, whose events move
+#: with the steps: its ringing above 100 Hz; its rebound 2.1e-5); cal_000 1e-5. A
+#: changed seed or parameter moves them by percents.
+REGENERATED_RTOL = 2e-4
 #: Largest share of a recorded channel's samples whose ADC code may differ (by one
 #: step): where the signal sits within round-off of half a step, the code flips.
-REGENERATED_FLIPS = 0.005
+#: Measured as above: at most 39 of 3,500 samples (1.1%, tc_016's body channel).
+REGENERATED_FLIPS = 0.02
 
 
 def _assert_same_numbers(new: Path, old: Path) -> None:
@@ -266,10 +271,13 @@ def _assert_same_numbers(new: Path, old: Path) -> None:
         assert a.shape == b.shape, new.name
         np.testing.assert_array_equal(a[:, 0], b[:, 0])  # the time axis
         for col in range(1, a.shape[1]):
-            step = np.diff(np.unique(b[:, col])).min()  # one ADC code
+            # one ADC code: the median gap between recorded values (the smallest gap
+            # is shorter where large values are printed with fewer decimals)
+            step = np.median(np.diff(np.unique(b[:, col])))
             differ = a[:, col] != b[:, col]
             assert differ.mean() <= REGENERATED_FLIPS, (new.name, col, int(differ.sum()))
-            assert np.abs(a[differ, col] - b[differ, col]).max(initial=0.0) <= 1.01 * step
+            # one code apart, not two (printing may round either value by < 0.1 code)
+            assert np.abs(a[differ, col] - b[differ, col]).max(initial=0.0) <= 1.5 * step
         return
 
     def walk(x, y, where):
