@@ -16,6 +16,7 @@ import arviz as az
 import numpy as np
 import scipy.optimize
 
+from bayescrash.errors import InvalidParameterError
 from bayescrash.inference.convergence import assess_convergence
 from bayescrash.inference.designs import ParameterSpace
 from bayescrash.inference.likelihood import CrashLikelihood, LogPosterior
@@ -343,7 +344,9 @@ class ModeFitter:
     def __init__(self, vehicle, observations, config, static_crush_mm, rng, n_starts=3, jobs=1):
         self.vehicle, self.observations, self.config = vehicle, observations, config
         self.static_crush_mm, self.rng, self.n_starts = static_crush_mm, rng, n_starts
-        self.jobs = max(1, int(jobs))
+        if int(jobs) < 1:
+            raise InvalidParameterError(f"jobs must be at least 1, got {jobs}")
+        self.jobs = int(jobs)
 
     def _problem(self, extensions: Sequence[str]):
         from bayescrash.inference.assembly import likelihood_and_space

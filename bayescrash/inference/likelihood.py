@@ -11,6 +11,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.integrate import cumulative_trapezoid
 
 from bayescrash.errors import InvalidParameterError
 from bayescrash.inference.designs import ParameterSpace
@@ -311,7 +312,7 @@ class CrashLikelihood:
         g = obs.grid
         i_start, pick = self._velocity_indices(obs)
         filtered = cfc_filter(obs.values, g.dt_s, self.config.cfc)[i_start:]
-        data = _cumtrapz(filtered, g.dt_s)[pick]
+        data = cumulative_trapezoid(filtered, dx=g.dt_s, axis=-1, initial=0.0)[pick]
         col0 = int(np.rint((g.t0_s + g.dt_s * i_start - self.sim_grid.t0_s) / self.dt))
         op = _integrated_operator(self.sim_grid.n_samples, self.dt, filters, col0, pick)
         times = g.t0_s + g.dt_s * (i_start + pick)
@@ -560,14 +561,6 @@ class CrashLikelihood:
             est = ch.noise.estimate(self.residual(ch, preds)[0], ch.scale)
             out.update({f"{k}_{ch.obs.channel_id}": v for k, v in est.items()})
         return out
-
-
-def _cumtrapz(x: np.ndarray, dt: float, axis: int = -1) -> np.ndarray:
-    """Cumulative trapezoid integral starting at 0, same shape as ``x``."""
-    x = np.moveaxis(np.asarray(x, dtype=float), axis, -1)
-    out = np.zeros_like(x)
-    out[..., 1:] = np.cumsum(0.5 * dt * (x[..., 1:] + x[..., :-1]), axis=-1)
-    return np.moveaxis(out, -1, axis)
 
 
 #: Fewest pre-contact samples for a sensor-noise estimate.

@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.signal import cont2discrete, lfilter, ss2tf
 
+from bayescrash.errors import InvalidParameterError
 from bayescrash.inference.lsq import multistart
 from bayescrash.inference.noise import ar1_noise, rho_from_corr_time, white_noise
 from bayescrash.model.crash_model import CrashModel
@@ -323,10 +324,20 @@ def synthetic_recording(
     -------
     Recording
         Channel ids as described, ``sensor_mass`` mapping set, filter ``"none"``.
+
+    Raises
+    ------
+    InvalidParameterError
+        The record ends before contact.
     """
     grid = TimeGrid(t0_s, dt_s, n_samples)
-    resp = model.simulate(np.asarray(theta, dtype=float)[None, :], grid, ("a1", "a2"))
     in_pulse = (grid.times >= 0) & (grid.times <= 0.15)
+    if not in_pulse.any():
+        raise InvalidParameterError(
+            f"the record ({n_samples} samples of {dt_s:g} s from t0 = {t0_s:g} s) ends "
+            "before contact (t = 0): nothing of the crash to record"
+        )
+    resp = model.simulate(np.asarray(theta, dtype=float)[None, :], grid, ("a1", "a2"))
     channels, mapping = {}, {}
     for i, mass in enumerate(masses):
         cid = mass if mass not in mapping.values() else f"{mass}_{i}"

@@ -14,6 +14,7 @@ from dataclasses import dataclass, replace
 from weakref import WeakKeyDictionary
 
 import numpy as np
+from scipy.integrate import cumulative_trapezoid
 from scipy.interpolate import CubicSpline
 
 from bayescrash.errors import InvalidParameterError
@@ -193,14 +194,18 @@ def sensor_kinematics(
         # a named sensor filter lags the acceleration the channel records, and the
         # discrepancy is fitted against that: the velocity and crush are its integrals
         # (the mass's own, unlagged, would mix two clocks)
-        velocity = velocity[:, :1] + _cumtrapz(np.asarray(resp[f"a{mass}"], dtype=float), grid.dt_s)
-        displacement = displacement[:, :1] + _cumtrapz(velocity, grid.dt_s)
+        velocity = velocity[:, :1] + cumulative_trapezoid(
+            np.asarray(resp[f"a{mass}"], dtype=float), dx=grid.dt_s, axis=1, initial=0.0
+        )
+        displacement = displacement[:, :1] + cumulative_trapezoid(
+            velocity, dx=grid.dt_s, axis=1, initial=0.0
+        )
     if discrepancy:
         d_a = _discrepancy(likelihood, ch, theta, grid.times, rng)
-        d_v = _cumtrapz(d_a, grid.dt_s)
+        d_v = cumulative_trapezoid(d_a, dx=grid.dt_s, axis=1, initial=0.0)
         accel = accel + d_a
         velocity += d_v
-        displacement += _cumtrapz(d_v, grid.dt_s)
+        displacement += cumulative_trapezoid(d_v, dx=grid.dt_s, axis=1, initial=0.0)
     t_c = model.contact_times(theta_model)
     if discrepancy:
         # the data, not the model, say when the car met the barrier: time zero is first
@@ -283,12 +288,6 @@ def _discrepancy(likelihood, ch, theta, times, rng) -> np.ndarray:
             resid, likelihood.noise_parameters(rows, ch), coarse, rng
         )
         out[start : start + rows.shape[0], after] = CubicSpline(coarse, draw, axis=1)(times[after])
-    return out
-
-
-def _cumtrapz(x: np.ndarray, dt: float) -> np.ndarray:
-    out = np.zeros_like(x)
-    out[:, 1:] = np.cumsum(0.5 * dt * (x[:, 1:] + x[:, :-1]), axis=1)
     return out
 
 

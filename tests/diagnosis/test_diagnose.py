@@ -9,6 +9,7 @@ import pytest
 from bayescrash.cli.diagnose import main
 from bayescrash.diagnosis.fitting import SCORING_SETTINGS
 from bayescrash.diagnosis.run import ONSET_DELAY_S, diagnose_recording, measurement_caveats
+from bayescrash.errors import InvalidParameterError
 from bayescrash.inference.convergence import RULE
 from bayescrash.inference.synthetic import synthetic_recording
 from bayescrash.jsonutil import to_jsonable
@@ -387,3 +388,15 @@ def test_fits_in_worker_processes_equal_the_fits_in_this_one():
     # the parent's own process refits them alike: the likelihood it rebuilt is the same
     assert float(two[0].likelihood.loglike(two[0].theta_map[None, :])[0]) == one[0].loglik_map
     assert one[0].log_evidence - base.log_evidence > 2.0  # the generating mechanism clears
+
+
+@pytest.mark.parametrize("jobs", [0, -2])
+def test_mode_fitter_refuses_fewer_than_one_process(jobs):
+    """Like SamplerSettings and SplitDensity, the fitter refuses a number of processes
+    below one instead of quietly fitting in this one."""
+    from bayescrash.diagnosis.run import recording_fitter
+
+    model = CrashModel(Vehicle(400.0, 1200.0, 15.6), [])
+    rec = synthetic_recording(model, BASE, np.random.default_rng(5), masses=("m2",))
+    with pytest.raises(InvalidParameterError, match="jobs must be at least 1"):
+        recording_fitter(rec, None, None, None, np.random.default_rng(0), jobs=jobs)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from bayescrash.errors import InvalidParameterError
 from bayescrash.inference.noise import ar1_noise, white_noise
 from bayescrash.inference.synthetic import (
     RingingMode,
@@ -15,7 +16,9 @@ from bayescrash.inference.synthetic import (
     impact_excitation,
     rms,
     structural_ringing,
+    synthetic_recording,
 )
+from bayescrash.model.crash_model import CrashModel
 from bayescrash.model.vehicle import Vehicle
 from bayescrash.recordings import RecordingMetadata, load_recording, write_recording_csv
 from bayescrash.signal.grid import TimeGrid
@@ -128,3 +131,13 @@ def test_linear_fit_recovers_a_noisy_linear_pulse():
 def test_bisect_log():
     p = bisect_log(lambda q: q**2, 9.0, 1e-3, 1e3)
     assert p == pytest.approx(3.0, rel=1e-8)
+
+
+def test_a_synthetic_record_that_ends_before_contact_is_refused():
+    """500 samples of 0.1 ms from t0 = -50 ms end before contact: a clear error, not a
+    NaN noise level."""
+    model = CrashModel(Vehicle(400.0, 1200.0, 15.6))
+    with pytest.raises(InvalidParameterError, match="ends before contact"):
+        synthetic_recording(
+            model, np.array([2e6, 1.5e6, 1e5, 1e4]), np.random.default_rng(0), n_samples=500
+        )
