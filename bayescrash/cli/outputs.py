@@ -58,6 +58,50 @@ def check_out_dir(out: Path) -> None:
         raise OutputFolderError(f"--out {out}: folder is not writable")
 
 
+def check_replaceable(out: Path) -> None:
+    """Refuse an ``--out`` whose replacement would delete files no command wrote there.
+
+    A command puts its result in place of the whole folder (:func:`swap_into_place`),
+    so it writes only into a new or empty folder, or over an earlier result of a
+    bayescrash command: a folder whose every file its ``manifest.json`` lists. The
+    current folder, or one that holds it, is refused too.
+
+    Raises
+    ------
+    OutputFolderError
+        With the folder, up to three of the files it would delete and what to do.
+    """
+    absolute = Path(os.path.abspath(out))
+    cwd = Path.cwd()
+    if absolute == cwd or absolute in cwd.parents:
+        raise OutputFolderError(
+            f"--out {out}: is the current folder or holds it, and every command replaces "
+            "its --out folder whole: name a new or empty sub-folder (e.g. --out reports/run1)"
+        )
+    if not absolute.is_dir():
+        return
+    try:  # an earlier result: its manifest and the files it lists
+        listed = {MANIFEST, *json.loads((absolute / MANIFEST).read_text())["files"]}
+    except (OSError, ValueError, KeyError, TypeError):
+        listed = set()
+    foreign: list[str] = []
+    for root, _dirs, names in os.walk(absolute):
+        for name in names:
+            rel = os.path.relpath(os.path.join(root, name), absolute)
+            if rel not in listed:
+                foreign.append(rel)
+        if len(foreign) > 3:
+            break
+    if foreign:
+        shown = ", ".join(sorted(foreign)[:3]) + (", ..." if len(foreign) > 3 else "")
+        raise OutputFolderError(
+            f"--out {out}: holds files no bayescrash command wrote there ({shown}). Every "
+            "command replaces its --out folder whole, so it writes only into a new or empty "
+            "folder or over an earlier result of its own (every file listed in its "
+            "manifest.json): choose another --out or move those files"
+        )
+
+
 def _pid_alive(pid: int) -> bool:
     if pid <= 0:
         return False
@@ -253,6 +297,7 @@ class OutputFolder:
         self.out = Path(out)
         self.seed, self.argv, self.inputs = seed, list(argv), list(inputs)
         check_out_dir(self.out)
+        check_replaceable(self.out)
         self.out.absolute().parent.mkdir(parents=True, exist_ok=True)
         self._lock: Path | None = acquire_lock(self.out)
         _remove_leftovers(self.out)
@@ -319,7 +364,8 @@ def open_output(
     Raises
     ------
     OutputFolderError
-        ``out`` is a file, not writable, or locked by a live run.
+        ``out`` is a file, not writable, locked by a live run, the current folder, or
+        holds files no command wrote there (:func:`check_replaceable`).
     """
     return OutputFolder(Path(out), seed, argv, inputs)
 

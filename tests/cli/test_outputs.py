@@ -181,3 +181,41 @@ def test_bounded_message():
     assert runner.bounded("x" * 10) == "x" * 10
     cut = runner.bounded("y" * 10_000)
     assert len(cut) < 2100 and "more characters" in cut
+
+
+def test_a_folder_holding_files_no_command_wrote_is_refused_and_kept(tmp_path):
+    """The swap deletes the previous folder whole: a folder with a user's own files (or
+    an earlier result a user added a file to) is refused before any work, and keeps them;
+    an empty folder and an earlier result of a command are written over."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    (out / "data").mkdir()
+    (out / "data" / "run.csv").write_text("1,2")
+    with pytest.raises(OutputFolderError, match=r"data/run.csv, notes.txt\)"):
+        outputs.open_output(out)
+    assert (out / "notes.txt").read_text() == "mine" and (out / "data" / "run.csv").exists()
+    assert not list(tmp_path.glob("out.partial-*")) and not (tmp_path / "out.lock").exists()
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with outputs.output_folder(empty) as f:
+        (f.stage / "summary.json").write_text("{}")
+    with outputs.output_folder(empty) as f:  # an earlier result of its own
+        (f.stage / "summary.json").write_text('{"again": 1}')
+    assert outputs.verify(empty)
+    (empty / "my_edit.md").write_text("a user's file beside the result")
+    with pytest.raises(OutputFolderError, match=r"my_edit\.md"):
+        outputs.open_output(empty)
+    assert json.loads((empty / "summary.json").read_text()) == {"again": 1}
+
+
+def test_the_current_folder_is_refused_with_exit_2(tmp_path, monkeypatch):
+    """``--out .`` would swap the working folder itself away; refused, exit 2."""
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    for out in (".", str(tmp_path)):
+        with pytest.raises(OutputFolderError, match="current folder"):
+            outputs.open_output(out)
+    done = _toy(tmp_path, "--out", ".", "--files", "1")
+    assert done.returncode == 2 and "current folder" in done.stderr
