@@ -33,7 +33,7 @@ examples:
   python -m bayescrash.diagnose ../shared/nhtsa/v10146 --channel 95:m1 --channel 93:m2
   python -m bayescrash.diagnose my_test.csv --out reports/my_test --seed 3
   python -m bayescrash.diagnose ../shared/nhtsa/v10146 --channel 95:m1 --channel 93:m2 \
-      --final-steps 6000     # for a design review: run the reported model to convergence
+      --final-steps 8000     # for a design review: run the reported model to convergence
 
 The verdict, located windows, candidate ranking, fitted parameters and predictions
 go to DIR/diagnosis.json (schema in docs/conventions.md); DIR/report.html and report.md
@@ -65,8 +65,8 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="cap on the reported model's emcee run (default 2400; at least 800). The run "
         "stops earlier once the convergence rule holds; the default often stops at the "
-        "cap (the verdict does not depend on it, the intervals do): v10146 converges at "
-        "4,400 steps",
+        "cap (the verdict does not depend on it, the intervals do): v10146 with channels "
+        "95:m1 and 93:m2 meets the rule at 6,000-6,400 steps",
     )
     add_jobs_option(
         parser,
