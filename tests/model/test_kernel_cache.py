@@ -95,6 +95,27 @@ def test_generated_module_composes_the_hooks_with_their_offsets():
     assert source.startswith(kernel_cache.inspect.getsource(_rk4_template).rstrip())
 
 
+def test_extensions_outside_the_integrator_share_the_hooks_kernel():
+    """A time offset or sensor filter adds no hook: the combination needs no compile."""
+    vehicle = Vehicle(375.0, 1125.0, 15.6)
+    alone = kernel_cache.kernel_for(CrashModel(vehicle, ("plastic_unloading",)))
+    for extra in (("time_offset",), ("sensor_filter",), ("time_offset", "sensor_filter")):
+        model = CrashModel(vehicle, ("plastic_unloading", *extra))
+        assert kernel_cache.kernel_for(model) is alone
+    other = kernel_cache.kernel_for(CrashModel(vehicle, ("plastic_unloading", "bottoming_out")))
+    assert other is not alone
+    # the shared kernel computes what the combination means: a time offset of zero and
+    # a sensor filter at its neutral value change nothing
+    grid = TimeGrid(0.0, 1e-4, 1201)
+    theta = CrashModel(vehicle, ("plastic_unloading",)).neutral_vector(BASE)
+    theta[4] = 20.0
+    ref = CrashModel(vehicle, ("plastic_unloading",)).simulate(theta[None, :], grid)["a2"]
+    both = CrashModel(vehicle, ("plastic_unloading", "time_offset", "sensor_filter"))
+    full = both.neutral_vector(BASE)
+    full[4] = 20.0
+    np.testing.assert_array_equal(both.simulate(full[None, :], grid)["a2"], ref)
+
+
 def test_hook_without_readable_source_compiles_in_memory_only(tmp_path, monkeypatch):
     """A hook made by exec has no file: the kernel still runs, nothing is cached."""
     monkeypatch.setenv(kernel_cache.CACHE_ENV, str(tmp_path / "cache"))
