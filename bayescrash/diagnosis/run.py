@@ -55,6 +55,7 @@ from bayescrash.recordings import Recording
 from bayescrash.recordings.plausibility import setup_record
 from bayescrash.signal import cfc_filter
 from bayescrash.signal.grid import TimeGrid
+from bayescrash.signal.noise import departure_time
 
 #: Window labels consistent with a mechanism's declared phase: the phase itself and
 #: its neighbours (the linear model's own phase boundaries are uncertain).
@@ -467,6 +468,7 @@ def _diagnose(
         rule,
         {
             "phases_s": phases.as_dict(),
+            "departure_s": channel_departures(ranking.baseline.likelihood),
             "final_vs_baseline": {
                 "delta_elpd": delta,
                 "se": se,
@@ -474,6 +476,24 @@ def _diagnose(
             },
         },
     )
+
+
+def channel_departures(lik: CrashLikelihood) -> dict[str, float | None]:
+    """By when each fitted channel has left its pre-contact noise (s), by channel id.
+
+    :func:`bayescrash.signal.noise.departure_time` of the raw samples; None where the
+    recording has too little before contact to tell.
+    """
+    return {
+        ch.obs.channel_id: departure_time(ch.obs.values, ch.obs.grid.t0_s, ch.obs.grid.dt_s)
+        for ch in lik.channels
+    }
+
+
+def earliest_departure(extras: dict) -> float | None:
+    """The earliest of ``extras["departure_s"]`` (None when no channel tells)."""
+    times = [t for t in (extras.get("departure_s") or {}).values() if t is not None]
+    return min(times) if times else None
 
 
 #: Latest end of the default diagnosis window (s): a frontal pulse and its rebound
@@ -557,7 +577,7 @@ def explain(d: Diagnosis) -> str:
             f"{decided[1]:+.1f}), improves the out-of-sample fit by {delta:.1f} +/- {se:.1f} "
             f"ELPD and changes the RMSE from {checks.rmse(base):.1f} to "
             f"{checks.rmse(final):.1f} m/s^2.",
-            *measurement_caveats(d.ranking.mechanisms, means),
+            *measurement_caveats(d.ranking.mechanisms, means, earliest_departure(d.extras)),
         ]
     )
 
@@ -570,8 +590,10 @@ def explain(d: Diagnosis) -> str:
 ONSET_DELAY_S = 0.005
 
 
-def measurement_caveats(mechanisms: Sequence[str], params: dict[str, float]) -> list[str]:
-    """Cautions for named mechanisms of the recording that a slow onset also explains.
+def measurement_caveats(
+    mechanisms: Sequence[str], params: dict[str, float], departure_s: float | None = None
+) -> list[str]:
+    """Cautions for named mechanisms of the recording that the pulse's shape also explains.
 
     Parameters
     ----------
@@ -580,6 +602,10 @@ def measurement_caveats(mechanisms: Sequence[str], params: dict[str, float]) -> 
     params : dict of str to float
         Posterior means of the final model's parameters (``t_offset_s``,
         ``filter_tau_s``).
+    departure_s : float, optional
+        Earliest time by which a fitted channel has left its pre-contact noise
+        (:func:`bayescrash.signal.noise.departure_time`); a contact after it is
+        impossible.
 
     Returns
     -------
@@ -588,7 +614,21 @@ def measurement_caveats(mechanisms: Sequence[str], params: dict[str, float]) -> 
     """
     out = []
     tau = params.get("t_offset_s")
-    if "time_offset" in mechanisms and tau is not None and 0.0 < tau <= ONSET_DELAY_S:
+    if (
+        "time_offset" in mechanisms
+        and tau is not None
+        and departure_s is not None
+        and tau > departure_s
+    ):
+        out.append(
+            f"Caution: the time offset puts first contact {1e3 * tau:.1f} ms after the "
+            f"recording's zero, but the recording has left its pre-contact noise by "
+            f"{1e3 * departure_s:.1f} ms, and a car cannot decelerate before it touches the "
+            "barrier: the offset stands in for a pulse shape the model lacks (on simulated "
+            "plastic-unloading cars it reached +5 to +8 ms against a visible onset of 2-4 ms), "
+            "not for a clock fault."
+        )
+    elif "time_offset" in mechanisms and tau is not None and 0.0 < tau <= ONSET_DELAY_S:
         out.append(
             f"Caution: the time offset puts first contact {1e3 * tau:.1f} ms after the "
             f"recording's zero, and a front that builds its force over its first millimetres "

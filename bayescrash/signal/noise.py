@@ -10,6 +10,10 @@ the truth in the median and negative on one record in ten). An autoregression of
 order ``p``, chosen by AIC and fitted by Yule-Walker, gives an autocovariance that is
 positive definite at every length and extends past the record. See
 docs/calibration.md#the-pre-contact-noise-estimate.
+
+:func:`departure_time` says by when a channel has left its pre-contact noise
+(docs/diagnosis.md#the-decision-rule: a fitted contact later than that is not a
+clock fault).
 """
 
 from __future__ import annotations
@@ -118,3 +122,55 @@ def fit_autoregression(x: np.ndarray, max_order: int | None = None) -> Autoregre
         if aic < best[0]:
             best = (aic, a, s2)
     return Autoregression(best[1], best[2])
+
+
+#: :func:`departure_time`: trailing-mean window (s), threshold (sds of that mean before
+#: contact), how long it must stay beyond (s), and the end of the reference (s).
+DEPARTURE_WINDOW_S = 1.0e-3
+DEPARTURE_THRESHOLD = 6.0
+DEPARTURE_HOLD_S = 2.0e-3
+DEPARTURE_REFERENCE_END_S = -0.01
+#: Fewest reference samples :func:`departure_time` accepts.
+MIN_REFERENCE_SAMPLES = 100
+
+
+def departure_time(values: np.ndarray, t0_s: float, dt_s: float) -> float | None:
+    """Time (s) by which a channel has left its pre-contact noise, or None.
+
+    The trailing mean over :data:`DEPARTURE_WINDOW_S` of the samples, less their mean
+    before :data:`DEPARTURE_REFERENCE_END_S`, first exceeds
+    :data:`DEPARTURE_THRESHOLD` times its own sd over that reference and stays beyond
+    it for :data:`DEPARTURE_HOLD_S`. A trailing mean crosses after the signal has
+    departed, so the channel has certainly left its noise by the time returned (the
+    deceleration began up to one window earlier).
+
+    Parameters
+    ----------
+    values : ndarray, shape (n,)
+        Raw samples on the grid ``t0_s + dt_s * arange(n)``.
+    t0_s, dt_s : float
+        First sample time and interval (s).
+
+    Returns
+    -------
+    float or None
+        None when fewer than :data:`MIN_REFERENCE_SAMPLES` samples precede the
+        reference's end, the reference is constant, or the channel never departs.
+    """
+    x = np.asarray(values, dtype=float)
+    t = t0_s + dt_s * np.arange(x.size)
+    ref = t < DEPARTURE_REFERENCE_END_S
+    w = max(1, round(DEPARTURE_WINDOW_S / dt_s))
+    if ref.sum() < MIN_REFERENCE_SAMPLES + w:
+        return None
+    x = x - x[ref].mean()
+    mean = np.convolve(x, np.ones(w) / w)[: x.size]  # mean of the w samples up to each
+    sd = mean[ref][w:].std()
+    if not sd > 0:
+        return None
+    beyond = np.abs(mean) > DEPARTURE_THRESHOLD * sd
+    hold = max(1, round(DEPARTURE_HOLD_S / dt_s))
+    for i in np.flatnonzero(beyond & ~ref):
+        if i + hold <= x.size and beyond[i : i + hold].all():
+            return float(t[i])
+    return None

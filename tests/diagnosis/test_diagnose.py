@@ -52,6 +52,8 @@ def test_json_schema(separation_diagnosis):
         assert key in d
     # a synthetic recording without a crush profile: acceleration and velocity (gp)
     assert d["evidence"] == ["acceleration", "velocity"]
+    # the fitted channel leaves its noise after first contact (t = 0 here), within 10 ms
+    assert set(d["departure_s"]) == {"m2"} and 0.0 < d["departure_s"]["m2"] < 0.01
     assert set(d["baseline"]) >= {"rmse_mps2", "elpd_loo"}
     assert set(d["extended"]) >= {"rmse_mps2", "elpd_loo", "parameters"}
     # what happened to each fit (floored Laplace directions, refitted modes), as text
@@ -340,6 +342,18 @@ def test_caveats_for_a_late_onset():
     both = {"t_offset_s": 0.002, "filter_tau_s": 0.001}
     assert len(measurement_caveats(["sensor_filter", "time_offset"], both)) == 2
     assert measurement_caveats(["plastic_unloading"], both) == []
+
+
+def test_a_contact_after_the_visible_onset_is_called_impossible():
+    """A fitted contact later than the recording's departure from its noise is no clock fault."""
+    after = measurement_caveats(["time_offset"], {"t_offset_s": 0.0077}, departure_s=0.0032)
+    assert len(after) == 1 and "left its pre-contact noise by 3.2 ms" in after[0]
+    assert "cannot decelerate before it touches" in after[0]
+    # before the departure: the onset caution of a late contact, as without one
+    before = measurement_caveats(["time_offset"], {"t_offset_s": 0.003}, departure_s=0.0045)
+    assert before == measurement_caveats(["time_offset"], {"t_offset_s": 0.003})
+    assert "pre-contact noise" not in before[0]
+    assert measurement_caveats(["plastic_unloading"], {"t_offset_s": 0.0077}, 0.0032) == []
 
 
 @pytest.mark.slow
