@@ -271,27 +271,13 @@ def fit_map(
     )
 
 
-#: Prior quantiles a candidate's new parameters also start at (after the median and
-#: near-neutral), docs/diagnosis.md#fitting-a-candidate.
-START_QUANTILES = (0.1, 0.9)
-
-
-def _start_values(spec, prior, quantiles: bool = False) -> list[float]:
-    """Starting values of a new extension parameter.
-
-    Its prior median and near-neutral; with ``quantiles``, also the prior's 10% and 90%
-    quantiles (:data:`START_QUANTILES`): a law that does nothing over part of its
-    range (a gap wider than the closure the fit reaches) has no gradient there, and a
-    start inside that range stays put.
-    """
+def _start_values(spec, prior) -> list[float]:
+    """Starting values of a new extension parameter: its prior median and near-neutral."""
     median = float(np.median(prior.sample(np.random.default_rng(0), 501)))
     out = [median]
     if np.isfinite(spec.neutral):
         span = spec.upper - spec.lower
         out.append(float(np.clip(spec.neutral, spec.lower + 0.02 * span, spec.upper - 0.02 * span)))
-    if quantiles:
-        draws = prior.sample(np.random.default_rng(0), 2001)
-        out.extend(float(q) for q in np.quantile(draws, START_QUANTILES))
     return out
 
 
@@ -300,19 +286,16 @@ def fit_from_parent(
     space: ParameterSpace,
     extensions: Sequence[str],
     parent_mode: Mapping[str, float],
-    quantile_starts: bool = False,
 ) -> CandidateFit:
     """Posterior mode of a model that adds parameters to a fitted parent.
 
     ``parent_mode`` is the parent's mode by parameter name (:func:`mode_by_name`). The
-    shared parameters start there; the new parameters start together at their prior
-    medians and near their neutral values (the parent's fit), and with
-    ``quantile_starts`` also at their prior 10% and at their 90% quantiles
-    (:func:`_start_values`); the best mode is kept.
+    shared parameters start there; each new parameter starts at its prior median and,
+    separately, near its neutral value (the parent's fit).
     """
     known = dict(parent_mode)
     new = [i for i, n in enumerate(space.names) if n not in known]
-    options = [_start_values(space.specs[i], space.priors[i], quantile_starts) for i in new]
+    options = [_start_values(space.specs[i], space.priors[i]) for i in new]
     n_starts = max((len(o) for o in options), default=1)
     log_post = LogPosterior(lik, space)
     best = None
@@ -339,8 +322,7 @@ class ModeFitter:
 
     ``fitter(extensions, parent)`` fits one: the baseline (``parent`` None) by the
     multi-start least squares of :func:`fit_map`, a candidate warm-started from its
-    parent's mode (:func:`fit_from_parent`; a candidate of the linear model also starts
-    its new parameters at their prior quantiles). ``fitter.many(requests)`` fits several
+    parent's mode (:func:`fit_from_parent`). ``fitter.many(requests)`` fits several
     warm-started ones at once, in ``jobs`` forked processes when ``jobs > 1``: the
     same modes and evidences as one by one (each fit is deterministic), in about
     ``1/jobs`` of the time (docs/diagnosis.md#fitting-a-candidate).
@@ -379,9 +361,7 @@ class ModeFitter:
         lik, space = self._problem(extensions)
         if parent is None:
             return fit_map(lik, space, extensions, self.rng, self.n_starts)
-        return fit_from_parent(
-            lik, space, extensions, mode_by_name(parent), quantile_starts=not parent.extensions
-        )
+        return fit_from_parent(lik, space, extensions, mode_by_name(parent))
 
     def many(
         self,
@@ -400,7 +380,7 @@ class ModeFitter:
             return fit_in_order(self, requests, done)
         from concurrent.futures import ProcessPoolExecutor
 
-        tasks = [(tuple(e), mode_by_name(p), not p.extensions) for e, p in requests]
+        tasks = [(tuple(e), mode_by_name(p)) for e, p in requests]
         with ProcessPoolExecutor(
             min(self.jobs, len(tasks)),
             mp_context=multiprocessing.get_context("fork"),  # inherits the compiled kernels
@@ -450,10 +430,10 @@ def _adopt_fitter(fitter: ModeFitter) -> None:
     _WORKER_FITTER = fitter
 
 
-def _fit_in_worker(task: tuple[tuple[str, ...], dict[str, float], bool]):
-    extensions, parent_mode, quantile_starts = task
+def _fit_in_worker(task: tuple[tuple[str, ...], dict[str, float]]):
+    extensions, parent_mode = task
     lik, space = _WORKER_FITTER._problem(extensions)
-    fit = fit_from_parent(lik, space, extensions, parent_mode, quantile_starts)
+    fit = fit_from_parent(lik, space, extensions, parent_mode)
     return fit.u_map, fit.log_post_map, fit.loglik_map, fit.evidence, fit.notes
 
 

@@ -53,33 +53,3 @@ def test_rounds_cap_the_search():
     lp = _SteepLogDensity()
     mode = find_mode(lp, np.zeros(3), box=1.0, rounds=2)
     assert abs(mode[0]) <= 2.0 + 1e-9  # two boxes of 1 from 0 cannot reach 7
-
-
-@pytest.mark.parametrize("gap_m", [0.004, 0.012])
-def test_a_gap_far_below_the_median_start_is_found_from_the_linear_model(gap_m):
-    """A bottoming out that engages after 4-12 mm of closure (the prior median is 50 mm).
-
-    The recording is bayescrash's own model plus noise (``synthetic_recording``): the
-    test is of the search, on data the candidate describes exactly. Started at the
-    median gap alone the search ends near 78 mm with a log Bayes factor of -5 to -7
-    (the law is inactive there, so the gap has no gradient); the prior-quantile starts
-    of a candidate of the linear model find the engagement.
-    """
-    from bayescrash.diagnosis.ranking import log_bayes_factor
-    from bayescrash.diagnosis.run import recording_fitter
-    from bayescrash.inference.synthetic import synthetic_recording
-    from bayescrash.model.crash_model import CrashModel
-    from bayescrash.model.vehicle import Vehicle
-
-    base_theta = np.array([1.9e6, 1.5e6, 8.7e4, 4.0e3, gap_m, 8.0])
-    model = CrashModel(Vehicle(400.0, 1200.0, 15.6), ["bottoming_out"])
-    rec = synthetic_recording(
-        model, base_theta, np.random.default_rng(5), masses=("m2",), noise_fraction=0.03,
-        n_samples=2000,
-    )  # fmt: skip
-    _, fitter, _ = recording_fitter(rec, None, None, None, np.random.default_rng(0))
-    linear = fitter(())
-    fit = fitter(("bottoming_out",), linear)
-    gap = fit.theta_map[fit.space.names.index("gap_m")]
-    assert abs(gap - gap_m) < 0.15 * gap_m
-    assert log_bayes_factor(fit, linear) > 10.0
