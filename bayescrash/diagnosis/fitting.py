@@ -16,6 +16,17 @@ import arviz as az
 import numpy as np
 import scipy.optimize
 
+from bayescrash.diagnosis.modes import (
+    LAPLACE_MIN_CURVATURE,
+    LAPLACE_STEP,
+    LaplaceEvidence,
+    PosteriorMode,
+    distinct_modes,
+    laplace_evidence,
+    log_evidence_of,
+    mixture_draws,
+    mode_weights,
+)
 from bayescrash.errors import InvalidParameterError
 from bayescrash.inference.convergence import assess_convergence
 from bayescrash.inference.designs import ParameterSpace
@@ -33,39 +44,18 @@ SCORING_SETTINGS = SamplerSettings(min_steps=500, chunk=250, max_steps=750, max_
 LOO_MAX_DRAWS = 2000
 
 _FD_STEP = 1e-4
-#: Step (unconstrained units: 1% of a log-scaled parameter) of the Hessian of
-#: :func:`laplace_evidence`; large enough that the integrators' round-off (1e-6 of the
-#: log-likelihood) stays far below the second differences.
-LAPLACE_STEP = 1e-2
-#: Smallest curvature of the negative log posterior kept by :func:`laplace_evidence`
-#: (an sd of 2 unconstrained units, wider than any prior); a direction flatter than this,
-#: or curved upwards, means the mode search stopped short of a maximum.
-LAPLACE_MIN_CURVATURE = 0.25
-
-
-@dataclass(frozen=True)
-class LaplaceEvidence:
-    """Laplace approximation of a model's log marginal likelihood at its posterior mode.
-
-    ``log_z = log p(u*) + (d/2) log(2 pi) + (1/2) log det(Sigma)``, with ``Sigma`` the
-    inverse of the negative Hessian of the log posterior in the unconstrained space
-    (priors normalised, Jacobian included), so ``log_z`` approximates ``log p(y | M)``.
-    """
-
-    log_z: float
-    log_post_map: float
-    log_det_cov: float
-    n_floored: int
-
-    @property
-    def occam(self) -> float:
-        """``log_z - log p(u*)``: the posterior volume term (negative when it shrinks)."""
-        return self.log_z - self.log_post_map
 
 
 @dataclass(eq=False)
 class CandidateFit:
-    """A fitted candidate (mode, and after scoring, draws and LOO)."""
+    """A fitted candidate: its modes, and after scoring, draws and LOO.
+
+    ``u_map``, ``log_post_map``, ``loglik_map`` and ``evidence`` describe the primary
+    mode, the most massive of ``modes`` (docs/diagnosis.md#several-modes); the
+    candidate's :attr:`log_evidence` sums them all. ``mode_chains`` holds one sampler
+    run per mode sampled (the primary's is ``chain``) and ``mode_draw_weights`` the
+    weights their draws were pooled by.
+    """
 
     extensions: tuple[str, ...]
     likelihood: CrashLikelihood
@@ -78,23 +68,57 @@ class CandidateFit:
     loo: az.ELPDData | None = None
     notes: list[str] = field(default_factory=list)
     evidence: LaplaceEvidence | None = None
+    modes: tuple[PosteriorMode, ...] = ()
+    mode_chains: list[ChainResult] = field(default_factory=list)
+    mode_draw_weights: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         if self.evidence is None:
-            # a mode on a bound is weighed 2 steps inside it, where the stencil fits
-            lo, hi = self.space.unconstrained_bounds()
-            u = np.clip(self.u_map, lo + 2 * LAPLACE_STEP, hi - 2 * LAPLACE_STEP)
-            self.evidence = laplace_evidence(LogPosterior(self.likelihood, self.space), u)
-            if self.evidence.n_floored:
-                self.notes.append(
-                    f"Laplace evidence: {self.evidence.n_floored} direction(s) of the mode "
-                    f"flatter than curvature {LAPLACE_MIN_CURVATURE} (floored)"
-                )
+            self.evidence = weigh_mode(LogPosterior(self.likelihood, self.space), self.space)(
+                self.u_map
+            )
+        if not self.modes:
+            self.modes = (PosteriorMode(np.asarray(self.u_map, dtype=float), self.evidence),)
+        n_floored = max(m.evidence.n_floored for m in self.modes)
+        if n_floored and not any(n.startswith("Laplace evidence:") for n in self.notes):
+            self.notes.append(
+                f"Laplace evidence: {n_floored} direction(s) of a mode "
+                f"flatter than curvature {LAPLACE_MIN_CURVATURE} (floored)"
+            )
+
+    @classmethod
+    def from_modes(
+        cls,
+        extensions: Sequence[str],
+        likelihood: CrashLikelihood,
+        space: ParameterSpace,
+        modes: Sequence[PosteriorMode],
+        notes: Sequence[str] = (),
+    ) -> CandidateFit:
+        """A fit whose primary mode is ``modes[0]`` (the most massive)."""
+        top = modes[0]
+        theta = space.from_unconstrained(top.u[None, :])[0]
+        return cls(
+            tuple(extensions),
+            likelihood,
+            space,
+            top.u,
+            top.log_post,
+            float(likelihood.loglike(theta)[0]),
+            notes=list(notes),
+            evidence=top.evidence,
+            modes=tuple(modes),
+        )
 
     @property
     def log_evidence(self) -> float:
-        """Laplace log marginal likelihood (see :class:`LaplaceEvidence`)."""
-        return self.evidence.log_z
+        """Laplace log marginal likelihood, summed over the modes."""
+        return log_evidence_of(self.modes)
+
+    @property
+    def mode_weights(self) -> np.ndarray:
+        """Each mode's share of the evidence, shape (n_modes,)."""
+        return mode_weights(self.modes)
 
     @property
     def label(self) -> str:
@@ -140,12 +164,38 @@ class CandidateFit:
         if self.chain is None:
             return None
         report = assess_convergence(self.chain, tuple(self.space.names))
-        return {
+        out = {
             **report.to_dict(),
             "message": report.message(),
             "stopped_by": self.chain.stopped_by,
             "wall_s": self.chain.wall_s,
         }
+        if len(self.mode_chains) > 1:
+            runs = [assess_convergence(c, tuple(self.space.names)) for c in self.mode_chains]
+            out["modes"] = [
+                {"weight": w, **r.to_dict(), "stopped_by": c.stopped_by, "wall_s": c.wall_s}
+                for w, r, c in zip(self.mode_draw_weights, runs, self.mode_chains, strict=True)
+            ]
+            out["converged"] = all(r.converged for r in runs)
+            out["rhat_max"] = max(r.rhat_max for r in runs)
+            out["ess_bulk_min"] = min(r.ess_bulk_min for r in runs)
+            out["wall_s"] = sum(c.wall_s for c in self.mode_chains)
+        return out
+
+    def modes_json(self) -> list[dict]:
+        """Each mode: weight, Laplace log mass and log density, parameters (physical)."""
+        theta = self.space.from_unconstrained(np.vstack([m.u for m in self.modes]))[0]
+        names = self.space.names
+        return [
+            {
+                "weight": float(w),
+                "log_evidence": m.log_z,
+                "log_post": m.log_post,
+                "n_floored": m.evidence.n_floored,
+                "parameters": {n: float(v) for n, v in zip(names, row, strict=True)},
+            }
+            for m, w, row in zip(self.modes, self.mode_weights, theta, strict=True)
+        ]
 
 
 def _gradient(f, u: np.ndarray) -> np.ndarray:
@@ -157,39 +207,21 @@ def _gradient(f, u: np.ndarray) -> np.ndarray:
         return (vals[:n] - vals[n:]) / (2 * _FD_STEP)
 
 
-def laplace_evidence(
-    log_post: Callable[[np.ndarray], np.ndarray], u_map: np.ndarray, step: float = LAPLACE_STEP
-) -> LaplaceEvidence:
-    """Laplace log evidence at the mode ``u_map`` (n_dim,) from a central-difference Hessian.
+def weigh_mode(
+    log_post: LogPosterior, space: ParameterSpace
+) -> Callable[[np.ndarray], LaplaceEvidence]:
+    """The Laplace evidence at a point (n_dim,), a point on a bound weighed 2 steps inside.
 
-    ``log_post`` maps points (n, n_dim) to normalised log posterior densities (n,) (a
-    :class:`LogPosterior`); all ``2 d^2 + 1`` points go to it in one batched call.
-    Eigenvalues of the negative Hessian below :data:`LAPLACE_MIN_CURVATURE` (a flat or
-    upward direction: the search stopped short of a maximum, or a parameter sits on a
-    bound) are raised to it and counted in ``n_floored``.
+    The stencil of :func:`~bayescrash.diagnosis.modes.laplace_evidence` needs room on
+    both sides; the point's own place is kept as the mode.
     """
-    u = np.asarray(u_map, dtype=float)
-    d = u.size
-    eye = step * np.eye(d)
-    pairs = [(i, j) for i in range(d) for j in range(i + 1, d)]
-    rows = [u[None, :], u + eye, u - eye]
-    for sa, sb in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
-        rows.append(np.array([u + sa * eye[i] + sb * eye[j] for i, j in pairs]).reshape(-1, d))
-    vals = log_post(np.vstack(rows))
-    if not np.all(np.isfinite(vals)):
-        return LaplaceEvidence(-np.inf, float(vals[0]), np.nan, d)
-    f0, fp, fm = vals[0], vals[1 : 1 + d], vals[1 + d : 1 + 2 * d]
-    quad = vals[1 + 2 * d :].reshape(4, len(pairs))
-    hess = np.diag((fp - 2.0 * f0 + fm) / step**2)
-    for k, (i, j) in enumerate(pairs):
-        hess[i, j] = hess[j, i] = (quad[0, k] - quad[1, k] - quad[2, k] + quad[3, k]) / (
-            4.0 * step**2
-        )
-    curv = np.linalg.eigvalsh(-0.5 * (hess + hess.T))
-    n_floored = int(np.sum(curv < LAPLACE_MIN_CURVATURE))
-    log_det_cov = -float(np.sum(np.log(np.maximum(curv, LAPLACE_MIN_CURVATURE))))
-    log_z = float(f0) + 0.5 * d * np.log(2.0 * np.pi) + 0.5 * log_det_cov
-    return LaplaceEvidence(log_z, float(f0), log_det_cov, n_floored)
+    lo, hi = space.unconstrained_bounds()
+
+    def weigh(u: np.ndarray) -> LaplaceEvidence:
+        inside = np.clip(u, lo + 2 * LAPLACE_STEP, hi - 2 * LAPLACE_STEP)
+        return laplace_evidence(log_post, inside)
+
+    return weigh
 
 
 #: Half-width (unconstrained units) of the box each round of :func:`find_mode` searches.
@@ -271,13 +303,29 @@ def fit_map(
     )
 
 
-def _start_values(spec, prior) -> list[float]:
-    """Starting values of a new extension parameter: its prior median and near-neutral."""
+#: Prior quantiles a candidate of the linear model also starts its new parameters at
+#: (after the median and near-neutral), docs/diagnosis.md#fitting-a-candidate.
+START_QUANTILES = (0.1, 0.9)
+#: Least weight of a parent's mode that its children also start from.
+START_MIN_WEIGHT = 0.05
+
+
+def _start_values(spec, prior, quantiles: bool = False) -> list[float]:
+    """Starting values of a new extension parameter.
+
+    Its prior median and near-neutral; with ``quantiles``, also the prior's 10% and 90%
+    quantiles (:data:`START_QUANTILES`): a law that does nothing over part of its
+    range (a gap wider than the closure the fit reaches) has no gradient there, and a
+    start inside that range stays put.
+    """
     median = float(np.median(prior.sample(np.random.default_rng(0), 501)))
     out = [median]
     if np.isfinite(spec.neutral):
         span = spec.upper - spec.lower
         out.append(float(np.clip(spec.neutral, spec.lower + 0.02 * span, spec.upper - 0.02 * span)))
+    if quantiles:
+        draws = prior.sample(np.random.default_rng(0), 2001)
+        out.extend(float(q) for q in np.quantile(draws, START_QUANTILES))
     return out
 
 
@@ -285,36 +333,54 @@ def fit_from_parent(
     lik: CrashLikelihood,
     space: ParameterSpace,
     extensions: Sequence[str],
-    parent_mode: Mapping[str, float],
+    parent_modes: Sequence[Mapping[str, float]],
+    quantile_starts: bool = False,
 ) -> CandidateFit:
-    """Posterior mode of a model that adds parameters to a fitted parent.
+    """Posterior modes of a model that adds parameters to a fitted parent.
 
-    ``parent_mode`` is the parent's mode by parameter name (:func:`mode_by_name`). The
-    shared parameters start there; each new parameter starts at its prior median and,
-    separately, near its neutral value (the parent's fit).
+    ``parent_modes`` are the parent's modes by parameter name (:func:`parent_starts`).
+    From each, the shared parameters start there and the new ones together at their
+    prior medians, then near their neutral values (the parent's fit), and with
+    ``quantile_starts`` also at their prior 10% and at their 90% quantiles
+    (:func:`_start_values`). The distinct modes among the searches' end points are
+    kept (:func:`~bayescrash.diagnosis.modes.distinct_modes`).
     """
-    known = dict(parent_mode)
-    new = [i for i, n in enumerate(space.names) if n not in known]
-    options = [_start_values(space.specs[i], space.priors[i]) for i in new]
-    n_starts = max((len(o) for o in options), default=1)
     log_post = LogPosterior(lik, space)
-    best = None
-    for k in range(n_starts):
-        theta = np.array([known.get(n, np.nan) for n in space.names])
-        for i, opts in zip(new, options, strict=True):
-            theta[i] = opts[min(k, len(opts) - 1)]
-        u = find_mode(log_post, space.to_unconstrained(theta[None, :])[0])
-        value = float(log_post(u[None, :])[0])
-        if best is None or value > best[1]:
-            best = (u, value)
-    u_map, value = best
-    theta = space.from_unconstrained(u_map[None, :])[0]
-    return CandidateFit(tuple(extensions), lik, space, u_map, value, float(lik.loglike(theta)[0]))
+    ends = []
+    for known in parent_modes:
+        new = [i for i, n in enumerate(space.names) if n not in known]
+        options = [_start_values(space.specs[i], space.priors[i], quantile_starts) for i in new]
+        for k in range(max((len(o) for o in options), default=1)):
+            theta = np.array([known.get(n, np.nan) for n in space.names])
+            for i, opts in zip(new, options, strict=True):
+                theta[i] = opts[min(k, len(opts) - 1)]
+            ends.append(find_mode(log_post, space.to_unconstrained(theta[None, :])[0]))
+    modes = distinct_modes(log_post, ends, weigh_mode(log_post, space))
+    return CandidateFit.from_modes(extensions, lik, space, modes)
 
 
-def mode_by_name(fit: CandidateFit) -> dict[str, float]:
-    """``fit``'s posterior mode in physical units, by parameter name."""
-    return {n: float(v) for n, v in zip(fit.space.names, fit.theta_map, strict=True)}
+def merge_fits(a: CandidateFit, b: CandidateFit) -> CandidateFit:
+    """One fit of a model from two fits of it: their modes pooled, unsampled."""
+    log_post = LogPosterior(a.likelihood, a.space)
+    modes = distinct_modes(log_post, [], weigh_mode(log_post, a.space), a.modes + b.modes)
+    return CandidateFit.from_modes(
+        a.extensions, a.likelihood, a.space, modes, list(dict.fromkeys(a.notes + b.notes))
+    )
+
+
+def mode_by_name(fit: CandidateFit, u: np.ndarray | None = None) -> dict[str, float]:
+    """``fit``'s primary mode (or the point ``u``) in physical units, by parameter name."""
+    theta = fit.theta_map if u is None else fit.space.from_unconstrained(u[None, :])[0][0]
+    return {n: float(v) for n, v in zip(fit.space.names, theta, strict=True)}
+
+
+def parent_starts(parent: CandidateFit) -> list[dict[str, float]]:
+    """Where a child of ``parent`` starts: its modes of weight at least :data:`START_MIN_WEIGHT`."""
+    return [
+        mode_by_name(parent, m.u)
+        for m, w in zip(parent.modes, parent.mode_weights, strict=True)
+        if w >= START_MIN_WEIGHT
+    ]
 
 
 class ModeFitter:
@@ -322,7 +388,8 @@ class ModeFitter:
 
     ``fitter(extensions, parent)`` fits one: the baseline (``parent`` None) by the
     multi-start least squares of :func:`fit_map`, a candidate warm-started from its
-    parent's mode (:func:`fit_from_parent`). ``fitter.many(requests)`` fits several
+    parent's modes (:func:`fit_from_parent`; a candidate of the linear model also
+    starts its new parameters at their prior quantiles). ``fitter.many(requests)`` fits several
     warm-started ones at once, in ``jobs`` forked processes when ``jobs > 1``: the
     same modes and evidences as one by one (each fit is deterministic), in about
     ``1/jobs`` of the time (docs/diagnosis.md#fitting-a-candidate).
@@ -339,21 +406,41 @@ class ModeFitter:
     n_starts : int
     jobs : int
         Worker processes of :meth:`many` (1: in this process).
+    latest_contact_s : float, optional
+        Latest first contact the recording allows (s, its clock): the time by which a
+        channel has left its pre-contact noise. A parameter that moves contact (an
+        extension's ``contact_time_parameter``) is bounded there, since a car cannot
+        decelerate before it touches the barrier (docs/diagnosis.md#fitting-a-candidate).
     """
 
-    def __init__(self, vehicle, observations, config, static_crush_mm, rng, n_starts=3, jobs=1):
+    def __init__(
+        self,
+        vehicle,
+        observations,
+        config,
+        static_crush_mm,
+        rng,
+        n_starts=3,
+        jobs=1,
+        latest_contact_s: float | None = None,
+    ):
         self.vehicle, self.observations, self.config = vehicle, observations, config
         self.static_crush_mm, self.rng, self.n_starts = static_crush_mm, rng, n_starts
         if int(jobs) < 1:
             raise InvalidParameterError(f"jobs must be at least 1, got {jobs}")
         self.jobs = int(jobs)
+        self.latest_contact_s = latest_contact_s
 
     def _problem(self, extensions: Sequence[str]):
         from bayescrash.inference.assembly import likelihood_and_space
 
-        return likelihood_and_space(
+        lik, space = likelihood_and_space(
             self.vehicle, self.observations, extensions, self.config, self.static_crush_mm
         )
+        if self.latest_contact_s is not None:
+            for name in lik.model.contact_time_parameters():
+                space = space.with_upper_bound(name, self.latest_contact_s)
+        return lik, space
 
     def __call__(
         self, extensions: Sequence[str], parent: CandidateFit | None = None
@@ -361,7 +448,9 @@ class ModeFitter:
         lik, space = self._problem(extensions)
         if parent is None:
             return fit_map(lik, space, extensions, self.rng, self.n_starts)
-        return fit_from_parent(lik, space, extensions, mode_by_name(parent))
+        return fit_from_parent(
+            lik, space, extensions, parent_starts(parent), quantile_starts=not parent.extensions
+        )
 
     def many(
         self,
@@ -380,7 +469,7 @@ class ModeFitter:
             return fit_in_order(self, requests, done)
         from concurrent.futures import ProcessPoolExecutor
 
-        tasks = [(tuple(e), mode_by_name(p)) for e, p in requests]
+        tasks = [(tuple(e), parent_starts(p), not p.extensions) for e, p in requests]
         with ProcessPoolExecutor(
             min(self.jobs, len(tasks)),
             mp_context=multiprocessing.get_context("fork"),  # inherits the compiled kernels
@@ -388,23 +477,9 @@ class ModeFitter:
             initargs=(self,),
         ) as pool:
             out = []
-            for i, (u_map, log_post, loglik, evidence, notes) in enumerate(
-                pool.map(_fit_in_worker, tasks)
-            ):
-                extensions = tasks[i][0]
-                lik, space = self._problem(extensions)
-                out.append(
-                    CandidateFit(
-                        extensions,
-                        lik,
-                        space,
-                        u_map,
-                        log_post,
-                        loglik,
-                        notes=notes,
-                        evidence=evidence,
-                    )
-                )
+            for i, (modes, notes) in enumerate(pool.map(_fit_in_worker, tasks)):
+                lik, space = self._problem(tasks[i][0])
+                out.append(CandidateFit.from_modes(tasks[i][0], lik, space, modes, notes))
                 done(i)
         return out
 
@@ -430,29 +505,54 @@ def _adopt_fitter(fitter: ModeFitter) -> None:
     _WORKER_FITTER = fitter
 
 
-def _fit_in_worker(task: tuple[tuple[str, ...], dict[str, float]]):
-    extensions, parent_mode = task
+def _fit_in_worker(task: tuple[tuple[str, ...], list[dict[str, float]], bool]):
+    extensions, starts, quantile_starts = task
     lik, space = _WORKER_FITTER._problem(extensions)
-    fit = fit_from_parent(lik, space, extensions, parent_mode)
-    return fit.u_map, fit.log_post_map, fit.loglik_map, fit.evidence, fit.notes
+    fit = fit_from_parent(lik, space, extensions, starts, quantile_starts)
+    return fit.modes, fit.notes
+
+
+#: Least weight of a mode that the posterior run samples (lighter modes are left out
+#: of the draws, their weight given to the others).
+SAMPLED_MIN_WEIGHT = 0.05
 
 
 def sample_and_score(
     fit: CandidateFit, rng: np.random.Generator, settings: SamplerSettings = SCORING_SETTINGS
 ) -> CandidateFit:
-    """Short emcee run from the mode, then PSIS-LOO of the draws (fills ``fit`` in place)."""
+    """emcee from each mode, draws pooled by weight, then PSIS-LOO (fills ``fit`` in place).
+
+    One run per mode of weight at least :data:`SAMPLED_MIN_WEIGHT`, each started at
+    its mode (an ensemble does not cross a valley); their draws are pooled in
+    proportion to the modes' weights (:func:`~bayescrash.diagnosis.modes.mixture_draws`).
+    With one such mode the draws are its run's, walker by walker.
+    """
     log_post = LogPosterior(fit.likelihood, fit.space)
+    weights = fit.mode_weights
+    sampled = [m for m, w in zip(fit.modes, weights, strict=True) if w >= SAMPLED_MIN_WEIGHT]
+    chains = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        chain = run_ensemble(log_post, fit.u_map, rng, settings)
-    kept_u, _ = chain.kept()
-    n_chain, n_draw, n_dim = kept_u.shape
-    theta, _ = fit.space.from_unconstrained(kept_u.reshape(-1, n_dim))
-    scored = kept_u[:, :: loo_stride(n_chain, n_draw)]
+        for mode in sampled:
+            chains.append(run_ensemble(log_post, mode.u, rng, settings))
+    kept = [c.kept()[0] for c in chains]
+    n_dim = kept[0].shape[-1]
+    if len(chains) == 1:
+        n_chain, n_draw, _ = kept[0].shape
+        pooled = kept[0].reshape(-1, n_dim)
+        scored = kept[0][:, :: loo_stride(n_chain, n_draw)]
+        fit.mode_draw_weights = (1.0,)
+    else:
+        w = np.array([wi for wi in weights if wi >= SAMPLED_MIN_WEIGHT])
+        w = w / w.sum()
+        pooled = mixture_draws([k.reshape(-1, n_dim) for k in kept], w)
+        scored = pooled[:: loo_stride(1, pooled.shape[0])][None]
+        fit.mode_draw_weights = tuple(float(x) for x in w)
+    theta, _ = fit.space.from_unconstrained(pooled)
     theta_loo, _ = fit.space.from_unconstrained(scored.reshape(-1, n_dim))
     loglik = fit.likelihood.loo_matrix(theta_loo)
-    fit.chain, fit.theta_draws = chain, theta
-    fit.loo = loo_from_matrix(loglik.reshape(n_chain, scored.shape[1], -1))
+    fit.chain, fit.mode_chains, fit.theta_draws = chains[0], chains, theta
+    fit.loo = loo_from_matrix(loglik.reshape(scored.shape[0], scored.shape[1], -1))
     return fit
 
 

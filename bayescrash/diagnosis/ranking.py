@@ -18,6 +18,7 @@ from bayescrash.diagnosis.fitting import (
     elpd_difference,
     evidence_breakdown,
     fit_in_order,
+    merge_fits,
     sample_and_score,
 )
 from bayescrash.inference.sampler import SamplerSettings
@@ -38,7 +39,7 @@ class DecisionRule:
     """Accept a richer model when its Laplace log Bayes factor exceeds ``min_log_bf``.
 
     The Bayes factor is the ratio of the two models' marginal likelihoods, each
-    approximated at its posterior mode (:class:`~bayescrash.diagnosis.fitting.LaplaceEvidence`);
+    approximated at its posterior mode (:class:`~bayescrash.diagnosis.modes.LaplaceEvidence`);
     the prior odds are even.
     """
 
@@ -94,6 +95,7 @@ class Ranking:
                 "delta_log_evidence": log_bayes_factor(fit, self.baseline),
                 "delta_loglik_map": fit.loglik_map - self.baseline.loglik_map,
                 "n_extra_parameters": fit.n_dim - self.baseline.n_dim,
+                "n_modes": len(fit.modes),
             }
             if fit.loo is not None:
                 delta, se = elpd_difference(fit, self.baseline)
@@ -286,9 +288,11 @@ def _settle_parent(make_fit, parent, fits, rule, progress, max_refits=2):
     mode search can leave the parent's basin. When the leading child clears the bar, the
     parent is refitted from the child's mode (the shared parameters; the extension at
     rest): if that raises the parent's log posterior by more than
-    :data:`PARENT_REFIT_MIN_GAIN`, the parent's own mode was a local one, so it is
-    replaced and every child refitted from it (a child keeps its earlier mode when that
-    is higher). At most ``max_refits`` rounds.
+    :data:`PARENT_REFIT_MIN_GAIN`, the parent's own mode was a local one: the new mode
+    joins the parent's modes (:func:`~bayescrash.diagnosis.fitting.merge_fits`; the old
+    stays if a valley separates them, weighed by its mass) and every child is refitted
+    from the parent's modes, keeping those of both its fits. At most ``max_refits``
+    rounds.
 
     Returns
     -------
@@ -312,11 +316,11 @@ def _settle_parent(make_fit, parent, fits, rule, progress, max_refits=2):
             f"{parent.log_post_map:.1f} -> {refit.log_post_map:.1f}"
         )
         refit.notes.extend(parent.notes)
-        parent = refit
+        parent = merge_fits(refit, parent)
         olds = list(fits.items())
         news = fit_all(make_fit, [(old.extensions, parent) for _, old in olds])
         for (name, old), new in zip(olds, news, strict=True):
-            fits[name] = new if new.log_post_map >= old.log_post_map else old
+            fits[name] = merge_fits(new, old)
     return parent, fits
 
 

@@ -55,7 +55,7 @@ from bayescrash.recordings import Recording
 from bayescrash.recordings.plausibility import setup_record
 from bayescrash.signal import cfc_filter
 from bayescrash.signal.grid import TimeGrid
-from bayescrash.signal.noise import departure_time
+from bayescrash.signal.noise import DEPARTURE_WINDOW_S, departure_time
 
 #: Window labels consistent with a mechanism's declared phase: the phase itself and
 #: its neighbours (the linear model's own phase boundaries are uncertain).
@@ -137,6 +137,7 @@ class Diagnosis:
                 "parameters": _param_stats(base),
                 "rating": ratings_json(self.curves()["baseline"]),
                 "sampling": base_sampling,
+                "modes": base.modes_json(),
                 "notes": list(base.notes),
             },
             "extended": {
@@ -149,6 +150,7 @@ class Diagnosis:
                 "rating": ratings_json(self.curves()["extended"]),
                 "same_as_baseline": final is base,
                 "sampling": sampling or None,
+                "modes": final.modes_json(),
                 "notes": list(final.notes),
             },
             # the reported (final) model's sampler, by the package's convergence rule
@@ -200,6 +202,7 @@ def _candidates(ranking: Ranking) -> list[dict]:
             "extension": row["extension"],
             "delta_log_evidence": row["delta_log_evidence"],
             "delta_loglik_map": row["delta_loglik_map"],
+            "n_modes": row["n_modes"],
         }
         for key in ("delta_elpd", "delta_elpd_se", "pareto_k_max", "pareto_k_bad"):
             if key in row:
@@ -496,6 +499,12 @@ def earliest_departure(extras: dict) -> float | None:
     return min(times) if times else None
 
 
+#: How far past the earliest departure from pre-contact noise first contact may lie (s):
+#: one window of the departure detector. A model that pushes its force at contact
+#: (the linear model's damper step) departs within that window, and the model without
+#: a time offset (contact at zero) must stay inside the bound, away from its edge.
+CONTACT_SLACK_S = DEPARTURE_WINDOW_S
+
 #: Latest end of the default diagnosis window (s): a frontal pulse and its rebound
 #: are over by then, and the discrepancy covariance grows with the window.
 DIAGNOSIS_WINDOW_END_S = 0.2
@@ -512,14 +521,27 @@ def recording_fitter(
     """The recording, the diagnosis' ``make_fit`` on it, and its static crush (mm) if any.
 
     Every model is scored on the measured static crush too (an elastic one predicts
-    none). ``rng`` drives the baseline's multi-start least squares; ``jobs`` processes
+    none), and first contact is bounded by the earliest time a fitted channel has left
+    its pre-contact noise (:func:`bayescrash.signal.noise.departure_time`) plus
+    :data:`CONTACT_SLACK_S`. ``rng``
+    drives the baseline's multi-start least squares; ``jobs`` processes
     fit the candidates and pairs (:class:`~bayescrash.diagnosis.fitting.ModeFitter`).
     """
     rec = load_for_channels(recording, channels)
     obs = observations_from_recording(rec, channels, window or diagnosis_window(rec, channels))
     vehicle = Vehicle.from_metadata(rec.metadata)
     crush = rec.metadata.static_crush_mm if np.size(rec.metadata.static_crush_mm) else None
-    make_fit = ModeFitter(vehicle, obs, config or LikelihoodConfig(), crush, rng, jobs=jobs)
+    departures = [departure_time(o.values, o.grid.t0_s, o.grid.dt_s) for o in obs]
+    departures = [t for t in departures if t is not None]
+    make_fit = ModeFitter(
+        vehicle,
+        obs,
+        config or LikelihoodConfig(),
+        crush,
+        rng,
+        jobs=jobs,
+        latest_contact_s=min(departures) + CONTACT_SLACK_S if departures else None,
+    )
     return rec, make_fit, crush
 
 

@@ -7,6 +7,7 @@ and docs/calibration.md#transforms.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -330,6 +331,27 @@ class ParameterSpace:
         m = self.kinds_array("log")
         lo[m], hi[m] = np.log(self.lower[m]), np.log(self.upper[m])
         return lo, hi
+
+    def with_upper_bound(self, name: str, upper: float) -> ParameterSpace:
+        """This space with parameter ``name``'s upper bound lowered to ``upper``.
+
+        Its prior is truncated there too (renormalised on what is left); a bound at or
+        above the present one returns the space itself.
+        """
+        j = self.index(name)
+        spec, prior = self.specs[j], self.priors[j]
+        if not upper < spec.upper:
+            return self
+        if not upper > spec.lower:
+            raise InvalidParameterError(
+                f"{name}: upper bound {upper:g} is not above its lower bound {spec.lower:g}"
+            )
+        specs = list(self.specs)
+        priors = list(self.priors)
+        specs[j] = dataclasses.replace(spec, upper=float(upper))
+        if hasattr(prior, "upper"):
+            priors[j] = dataclasses.replace(prior, upper=min(prior.upper, float(upper)))
+        return ParameterSpace(tuple(specs), tuple(priors), self.design_name)
 
     def kinds_array(self, kind: str) -> np.ndarray:
         """Boolean mask of parameters with transform ``kind``, shape (n_dim,)."""

@@ -140,6 +140,10 @@ class CrashModel:
                 out[:, slices[ext.name]] = [p.neutral for p in ext.parameters]
         return out
 
+    def contact_time_parameters(self) -> tuple[str, ...]:
+        """Names of the parameters that move first contact (their sum is the contact time)."""
+        return tuple(e.contact_time_parameter for e in self.extensions if e.contact_time_parameter)
+
     def contact_times(self, theta: np.ndarray) -> np.ndarray:
         """Time of first contact per set (s), from contact-time parameters; shape (n_sets,)."""
         t_contact = np.zeros(theta.shape[0])

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 from scipy.special import gammaln
 
-from bayescrash.diagnosis.fitting import LAPLACE_MIN_CURVATURE, find_mode, laplace_evidence
+from bayescrash.diagnosis.fitting import find_mode
+from bayescrash.diagnosis.modes import LAPLACE_MIN_CURVATURE, laplace_evidence
 
 
 def test_exact_for_a_correlated_gaussian():

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from bayescrash.diagnosis import ranking
-from bayescrash.diagnosis.fitting import SCORING_SETTINGS, CandidateFit, LaplaceEvidence
+from bayescrash.diagnosis.fitting import SCORING_SETTINGS, CandidateFit
+from bayescrash.diagnosis.modes import LaplaceEvidence
 from bayescrash.diagnosis.ranking import DecisionRule, rank_mechanisms
 from bayescrash.inference.sampler import SamplerSettings
 
@@ -56,6 +57,11 @@ def sampled(monkeypatch):
         return fit
 
     monkeypatch.setattr(ranking, "sample_and_score", fake)
+    # made-up fits have no density to find valleys in: two fits of a model are one
+    # mode, the higher kept (merge_fits itself: tests/diagnosis/test_modes.py)
+    monkeypatch.setattr(
+        ranking, "merge_fits", lambda a, b: a if a.log_post_map >= b.log_post_map else b
+    )
     return calls
 
 

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from bayescrash.diagnosis import fitting
-from bayescrash.diagnosis.fitting import LOO_MAX_DRAWS, CandidateFit, LaplaceEvidence, loo_stride
+from bayescrash.diagnosis.fitting import LOO_MAX_DRAWS, CandidateFit, loo_stride
+from bayescrash.diagnosis.modes import LaplaceEvidence
 
 
 class _Lik:
