@@ -177,6 +177,10 @@ class CandidateFit:
                 for w, r, c in zip(self.mode_draw_weights, runs, self.mode_chains, strict=True)
             ]
             out["converged"] = all(r.converged for r in runs)
+            out["message"] = (
+                f"{sum(r.converged for r in runs)} of {len(runs)} mode runs converged; "
+                f"most massive: {report.message()}"
+            )
             out["rhat_max"] = max(r.rhat_max for r in runs)
             out["ess_bulk_min"] = min(r.ess_bulk_min for r in runs)
             out["wall_s"] = sum(c.wall_s for c in self.mode_chains)

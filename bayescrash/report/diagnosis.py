@@ -250,6 +250,17 @@ def write_report(diagnosis, summary: dict, out_dir: Path) -> dict[str, Path]:
         "How each posterior was sampled (emcee; the linear model beside a named mechanism "
         "gets the short scoring caps: it is only the reference)",
     )  # fmt: skip
+    modes = ext.get("modes") or []
+    if len(modes) > 1:
+        names = [k for k in modes[0]["parameters"] if not k.startswith("disc_")]
+        doc.table(
+            ["weight", "log evidence", "log density", *names],
+            [[m["weight"], m["log_evidence"], m["log_post"],
+              *(m["parameters"][k] for k in names)] for m in modes],
+            f"Posterior modes of {final_name}, most massive first: its evidence is their "
+            "sum, its draws mix those of weight 0.05 or more in proportion "
+            "(docs/diagnosis.md#several-modes)",
+        )  # fmt: skip
     notes = [f"linear (paper): {n}" for n in summary["baseline"].get("notes", [])]
     if not ext["same_as_baseline"]:
         notes += [f"{final_name}: {n}" for n in ext.get("notes", [])]

@@ -165,6 +165,30 @@ def test_report_lists_the_fit_notes(separation_diagnosis, tmp_path):
     assert "Fit note, linear (paper): mode refitted from contact_separation's" in md
 
 
+def test_json_and_report_list_the_final_models_modes(separation_diagnosis, tmp_path):
+    from bayescrash.diagnosis.modes import LaplaceEvidence, PosteriorMode
+    from bayescrash.report.diagnosis import write_report
+
+    summary = to_jsonable(separation_diagnosis.to_json())
+    (only,) = summary["extended"]["modes"]  # one mode: weight 1, the fit's own evidence
+    final = separation_diagnosis.ranking.final
+    assert only["weight"] == 1.0 and only["log_evidence"] == final.log_evidence
+    assert only["parameters"]["k1"] == pytest.approx(final.theta_map[0])
+    # a second mode 1 nat lighter: weights 1 : e^-1, the evidence their sum
+    top = final.modes[0]
+    other = PosteriorMode(top.u + 0.5, LaplaceEvidence(top.log_z - 1.0, top.log_post - 2.0, 0.0, 0))
+    final.modes = (top, other)
+    try:
+        summary = to_jsonable(separation_diagnosis.to_json())
+    finally:
+        final.modes = (top,)
+    weights = [m["weight"] for m in summary["extended"]["modes"]]
+    assert weights == pytest.approx([1 / (1 + np.exp(-1)), np.exp(-1) / (1 + np.exp(-1))])
+    write_report(separation_diagnosis, summary, tmp_path)
+    md = (tmp_path / "report.md").read_text()
+    assert "Posterior modes of" in md and "0.731" in md
+
+
 def test_report_says_how_each_posterior_was_sampled(separation_diagnosis, tmp_path):
     from bayescrash.report.diagnosis import write_report
 

@@ -136,3 +136,21 @@ def test_log_prior_of_mixed_prior_kinds_matches_each_priors_logpdf():
     theta[2, 0] = -5.0  # below the normal column's bound
     got = space.log_prior(theta)
     assert np.all(got[:3] == -np.inf) and np.all(np.isfinite(got[3:]))
+
+
+def test_an_upper_bound_truncates_the_prior_and_renormalises_it():
+    specs = (ParameterSpec("t", "s", -0.02, 0.02, TruncatedNormal(0.0, 0.004, -0.02, 0.02), "t"),)
+    space = get_design("default").resolve(specs)
+    cut = space.with_upper_bound("t", 0.001)
+    assert cut.upper[0] == 0.001 and cut.priors[0].upper == 0.001
+    x = np.linspace(-0.02, 0.001, 20001)
+    mass = np.trapezoid(np.exp(cut.log_prior(x[:, None])), x)
+    assert mass == pytest.approx(1.0, abs=1e-4)
+    # the density rises by the mass cut off: P(t <= 1 ms) under N(0, 4 ms) is 0.5987
+    assert cut.log_prior(np.array([[0.0]]))[0] - space.log_prior(np.array([[0.0]]))[0] == (
+        pytest.approx(-np.log(0.598706), abs=1e-4)
+    )
+    assert not np.isfinite(cut.log_prior(np.array([[0.002]]))[0])
+    assert space.with_upper_bound("t", 0.05) is space
+    with pytest.raises(InvalidParameterError, match="not above its lower bound"):
+        space.with_upper_bound("t", -0.03)
