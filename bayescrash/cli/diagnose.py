@@ -74,6 +74,15 @@ def build_parser() -> argparse.ArgumentParser:
         "walkers of each MCMC run",
     )
     add_evidence_options(parser)
+    parser.add_argument(
+        "--contact-bound",
+        action="store_true",
+        help="bound first contact (a time offset) by when the recording leaves its "
+        "pre-contact noise, plus 1 ms: a car cannot decelerate before it touches the "
+        "barrier. Off by default: the offset is the model's stand-in for the slow onset "
+        "of a real front, and bounding it worsened the predicted barrier force on "
+        "simulated realistic cars (median peak error 9%% -> 24%%)",
+    )
     parser.add_argument("--no-report", action="store_true", help="write only diagnosis.json")
     return parser
 
@@ -112,6 +121,7 @@ def execute(args: argparse.Namespace, parser=None) -> int:
         config=likelihood_config(args),
         progress=runner.progress,
         jobs=n_jobs,
+        contact_bound=args.contact_bound,
         **caps,
     )
     summary = to_jsonable(result.to_json())

@@ -374,6 +374,7 @@ def diagnose_recording(
     pairs: bool = True,
     posterior: SamplerSettings = POSTERIOR_SETTINGS,
     jobs: int = 1,
+    contact_bound: bool = False,
 ) -> Diagnosis:
     """Diagnose one recording (see the package docs, docs/diagnosis.md).
 
@@ -411,6 +412,12 @@ def diagnose_recording(
         walkers of every MCMC run (the same verdict and figures for any number;
         ``diagnose`` uses every core, the fleet runner and the concealed study one per
         recording).
+    contact_bound : bool
+        Bound first contact by the recording's departure from its pre-contact noise
+        plus 1 ms (:func:`recording_fitter`). Physically required, but off by default:
+        without the gradual onset of a real front in the model, the time offset is its
+        stand-in, and on truthsim's calibration set the bound raised the barrier force
+        peak's median error from 9% to 24% (docs/diagnosis.md#fitting-a-candidate).
     """
     with single_threaded_blas():  # small matrices: threads only contend
         return _diagnose(
@@ -425,17 +432,31 @@ def diagnose_recording(
             pairs,
             posterior,
             jobs,
+            contact_bound,
         )
 
 
 def _diagnose(
-    recording, channels, seed, rule, candidates, window, config, progress, pairs, posterior, jobs
+    recording,
+    channels,
+    seed,
+    rule,
+    candidates,
+    window,
+    config,
+    progress,
+    pairs,
+    posterior,
+    jobs,
+    contact_bound,
 ) -> Diagnosis:
     start = time.perf_counter()
     rule = rule or DecisionRule()
     candidates = candidate_names() if candidates is None else tuple(candidates)
     rng = np.random.default_rng(seed)
-    rec, make_fit, crush = recording_fitter(recording, channels, window, config, rng, jobs)
+    rec, make_fit, crush = recording_fitter(
+        recording, channels, window, config, rng, jobs, contact_bound
+    )
     posterior = replace(posterior, jobs=jobs)
     ranking = rank_mechanisms(
         make_fit,
@@ -517,13 +538,15 @@ def recording_fitter(
     config: LikelihoodConfig | None,
     rng: np.random.Generator,
     jobs: int = 1,
+    contact_bound: bool = False,
 ) -> tuple[Recording, ModeFitter, np.ndarray | None]:
     """The recording, the diagnosis' ``make_fit`` on it, and its static crush (mm) if any.
 
     Every model is scored on the measured static crush too (an elastic one predicts
-    none), and first contact is bounded by the earliest time a fitted channel has left
-    its pre-contact noise (:func:`bayescrash.signal.noise.departure_time`) plus
-    :data:`CONTACT_SLACK_S`. ``rng``
+    none). With ``contact_bound``, first contact is bounded by the earliest time a
+    fitted channel has left its pre-contact noise
+    (:func:`bayescrash.signal.noise.departure_time`) plus :data:`CONTACT_SLACK_S`
+    (docs/diagnosis.md#fitting-a-candidate: off by default). ``rng``
     drives the baseline's multi-start least squares; ``jobs`` processes
     fit the candidates and pairs (:class:`~bayescrash.diagnosis.fitting.ModeFitter`).
     """
@@ -532,7 +555,7 @@ def recording_fitter(
     vehicle = Vehicle.from_metadata(rec.metadata)
     crush = rec.metadata.static_crush_mm if np.size(rec.metadata.static_crush_mm) else None
     departures = [departure_time(o.values, o.grid.t0_s, o.grid.dt_s) for o in obs]
-    departures = [t for t in departures if t is not None]
+    departures = [t for t in departures if t is not None] if contact_bound else []
     make_fit = ModeFitter(
         vehicle,
         obs,

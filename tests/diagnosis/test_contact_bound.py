@@ -23,7 +23,11 @@ def test_the_bound_lies_past_the_true_contact_and_the_fit_finds_it(contact_s):
     theta = np.append(BASE, contact_s)
     rec = synthetic_recording(model, theta, np.random.default_rng(2), masses=("m2",),
                               noise_fraction=0.03, n_samples=2000)  # fmt: skip
-    _, fitter, _ = recording_fitter(rec, None, None, None, np.random.default_rng(0))
+    _, fitter, _ = recording_fitter(
+        rec, None, None, None, np.random.default_rng(0), contact_bound=True
+    )
+    _, unbounded, _ = recording_fitter(rec, None, None, None, np.random.default_rng(0))
+    assert unbounded.latest_contact_s is None  # off by default
     ch = rec.channel(rec.default_channel_id())
     departed = departure_time(ch.values, ch.t0_s, ch.dt_s)
     # the compartment's pulse builds through the front spring: it departs after contact,
@@ -47,5 +51,7 @@ def test_no_bound_without_a_pre_contact_record():
     model = CrashModel(Vehicle(400.0, 1200.0, 15.6), [])
     rec = synthetic_recording(model, BASE, np.random.default_rng(2), masses=("m2",),
                               t0_s=-0.005, n_samples=1500)  # fmt: skip
-    _, fitter, _ = recording_fitter(rec, None, None, None, np.random.default_rng(0))
+    _, fitter, _ = recording_fitter(
+        rec, None, None, None, np.random.default_rng(0), contact_bound=True
+    )
     assert fitter.latest_contact_s is None
