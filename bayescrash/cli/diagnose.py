@@ -2,8 +2,9 @@
 
 Calibrates the paper's linear model to a recording, finds the time windows where
 the recording leaves the model beyond its noise, tries every physics extension
-in the registry, names the one that improves the out-of-sample fit by a clear
-margin (or ``none``), refits with it and reports what it predicts.
+in the registry and every pair of them, names those whose Laplace evidence (summed
+over their posterior modes) clears the bar (or ``none``), refits with them and
+reports what they predict.
 """
 
 from __future__ import annotations
