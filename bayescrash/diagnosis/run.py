@@ -420,86 +420,56 @@ def diagnose_recording(
         peak's median error from 9% to 24% (docs/diagnosis.md#fitting-a-candidate).
     """
     with single_threaded_blas():  # small matrices: threads only contend
-        return _diagnose(
-            recording,
-            channels,
-            seed,
-            rule,
-            candidates,
-            window,
-            config,
-            progress,
-            pairs,
-            posterior,
-            jobs,
-            contact_bound,
+        start = time.perf_counter()
+        rule = rule or DecisionRule()
+        candidates = candidate_names() if candidates is None else tuple(candidates)
+        rng = np.random.default_rng(seed)
+        rec, make_fit, crush = recording_fitter(
+            recording, channels, window, config, rng, jobs, contact_bound
         )
-
-
-def _diagnose(
-    recording,
-    channels,
-    seed,
-    rule,
-    candidates,
-    window,
-    config,
-    progress,
-    pairs,
-    posterior,
-    jobs,
-    contact_bound,
-) -> Diagnosis:
-    start = time.perf_counter()
-    rule = rule or DecisionRule()
-    candidates = candidate_names() if candidates is None else tuple(candidates)
-    rng = np.random.default_rng(seed)
-    rec, make_fit, crush = recording_fitter(
-        recording, channels, window, config, rng, jobs, contact_bound
-    )
-    posterior = replace(posterior, jobs=jobs)
-    ranking = rank_mechanisms(
-        make_fit,
-        candidates,
-        rng,
-        rule,
-        pairs=pairs,
-        progress=progress,
-        baseline_settings=posterior,
-        reference_settings=replace(SCORING_SETTINGS, jobs=jobs),
-    )
-    if ranking.final is not ranking.baseline:
-        progress(f"sampling the posterior of {ranking.final.label} (MCMC + PSIS-LOO)")
-        ranking.final = sample_and_score(ranking.final, rng, posterior)
-    progress("locating the mismatch")
-    phases = checks.model_phases(ranking.baseline)
-    ch = ranking.baseline.likelihood.channels[0]
-    z = checks.whitened_residuals(ranking.baseline, noise_from=ranking.final)
-    windows, threshold = locate_mismatch(ch.times, z, phases, LOCALISATION_FALSE_ALARM)
-    fits = {"linear": ranking.baseline}
-    if ranking.final is not ranking.baseline:
-        fits[ranking.final.label] = ranking.final
-    delta, se = elpd_difference(ranking.final, ranking.baseline)
-    return Diagnosis(
-        rec,
-        ranking,
-        windows,
-        threshold,
-        checks.derived_checks(fits, crush, rng),
-        predicted_quantities(ranking.final, rng),
-        checks.window_residuals(fits, windows),
-        time.perf_counter() - start,
-        rule,
-        {
-            "phases_s": phases.as_dict(),
-            "departure_s": channel_departures(ranking.baseline.likelihood),
-            "final_vs_baseline": {
-                "delta_elpd": delta,
-                "se": se,
-                "delta_log_evidence": log_bayes_factor(ranking.final, ranking.baseline),
+        posterior = replace(posterior, jobs=jobs)
+        ranking = rank_mechanisms(
+            make_fit,
+            candidates,
+            rng,
+            rule,
+            pairs=pairs,
+            progress=progress,
+            baseline_settings=posterior,
+            reference_settings=replace(SCORING_SETTINGS, jobs=jobs),
+        )
+        if ranking.final is not ranking.baseline:
+            progress(f"sampling the posterior of {ranking.final.label} (MCMC + PSIS-LOO)")
+            ranking.final = sample_and_score(ranking.final, rng, posterior)
+        progress("locating the mismatch")
+        phases = checks.model_phases(ranking.baseline)
+        ch = ranking.baseline.likelihood.channels[0]
+        z = checks.whitened_residuals(ranking.baseline, noise_from=ranking.final)
+        windows, threshold = locate_mismatch(ch.times, z, phases, LOCALISATION_FALSE_ALARM)
+        fits = {"linear": ranking.baseline}
+        if ranking.final is not ranking.baseline:
+            fits[ranking.final.label] = ranking.final
+        delta, se = elpd_difference(ranking.final, ranking.baseline)
+        return Diagnosis(
+            rec,
+            ranking,
+            windows,
+            threshold,
+            checks.derived_checks(fits, crush, rng),
+            predicted_quantities(ranking.final, rng),
+            checks.window_residuals(fits, windows),
+            time.perf_counter() - start,
+            rule,
+            {
+                "phases_s": phases.as_dict(),
+                "departure_s": channel_departures(ranking.baseline.likelihood),
+                "final_vs_baseline": {
+                    "delta_elpd": delta,
+                    "se": se,
+                    "delta_log_evidence": log_bayes_factor(ranking.final, ranking.baseline),
+                },
             },
-        },
-    )
+        )
 
 
 def channel_departures(lik: CrashLikelihood) -> dict[str, float | None]:
