@@ -596,8 +596,60 @@ def explain(d: Diagnosis) -> str:
             f"ELPD and changes the RMSE from {checks.rmse(base):.1f} to "
             f"{checks.rmse(final):.1f} m/s^2.",
             *measurement_caveats(d.ranking.mechanisms, means, earliest_departure(d.extras)),
+            *onset_equivalence_caveat(d.ranking.mechanisms, first_step_evidence(d.ranking)),
         ]
     )
+
+
+#: Two onset explanations whose first-step log Bayes factors lie within this many nats
+#: are reported as not told apart by the recording (onset_equivalence_caveat).
+ONSET_TIE_NATS = 2.0
+#: The two laws that give the same accelerations: a clock that starts ``tau`` early and
+#: a front that crushes ``v0 tau`` before it carries force.
+ONSET_TWINS = ("time_offset", "soft_front")
+
+
+def first_step_evidence(ranking: Ranking) -> dict[str, float]:
+    """Log Bayes factor of each first-step candidate over the linear model."""
+    return {name: log_bayes_factor(fit, ranking.baseline) for name, fit in ranking.screened.items()}
+
+
+def onset_equivalence_caveat(mechanisms: Sequence[str], first_step: dict[str, float]) -> list[str]:
+    """A sentence when a time offset and a soft front explain the recording equally well.
+
+    Over its soft depth a soft front carries no force, so its accelerations are those
+    of a contact ``depth / v0`` late; only the crush (the static crush profile, when it
+    is evidence) and the trigger's record tell them apart
+    (docs/physics.md#soft_front--the-bumper-system-crushes-first).
+
+    Parameters
+    ----------
+    mechanisms : sequence of str
+        Extensions named, in order.
+    first_step : dict of str to float
+        Log Bayes factor of each first-step candidate over the linear model.
+
+    Returns
+    -------
+    list of str
+        One sentence, or empty.
+    """
+    named = [m for m in ONSET_TWINS if m in mechanisms]
+    if len(named) != 1 or not all(m in first_step for m in ONSET_TWINS):
+        return []
+    chosen = named[0]
+    other = ONSET_TWINS[1 - ONSET_TWINS.index(chosen)]
+    gap = first_step[chosen] - first_step[other]
+    if abs(gap) > ONSET_TIE_NATS:
+        return []
+    return [
+        f"Note: a {mechanism_label(other).replace('_', ' ')} explains the accelerations "
+        f"as well (first-step log Bayes factor {first_step[other]:+.1f} against "
+        f"{first_step[chosen]:+.1f}): a front that crushes before it carries force and a "
+        "contact later than the recording's zero give the same pulse. The static crush "
+        "and the trigger's record tell them apart; the predicted permanent crush counts "
+        "the soft depth only with the soft front."
+    ]
 
 
 #: Longest delay (s) between first contact and the compartment's pulse that a front can
@@ -651,8 +703,9 @@ def measurement_caveats(
             f"Caution: the time offset puts first contact {1e3 * tau:.1f} ms after the "
             f"recording's zero, and a front that builds its force over its first millimetres "
             f"of crush delays the pulse as much (up to {1e3 * ONSET_DELAY_S:.0f} ms), which the "
-            "paper's model cannot show (its damper pushes c1 v0 at contact): check the "
-            "trigger before reading this as a clock fault."
+            "paper's model cannot show (its damper pushes c1 v0 at contact; a soft front "
+            "delays it with the crush counted): check the trigger before reading this as a "
+            "clock fault."
         )
     lag = params.get("filter_tau_s")
     if "sensor_filter" in mechanisms and lag is not None and lag <= ONSET_DELAY_S:

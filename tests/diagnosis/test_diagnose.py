@@ -8,7 +8,13 @@ import pytest
 
 from bayescrash.cli.diagnose import main
 from bayescrash.diagnosis.fitting import SCORING_SETTINGS
-from bayescrash.diagnosis.run import ONSET_DELAY_S, diagnose_recording, measurement_caveats
+from bayescrash.diagnosis.run import (
+    ONSET_DELAY_S,
+    ONSET_TIE_NATS,
+    diagnose_recording,
+    measurement_caveats,
+    onset_equivalence_caveat,
+)
 from bayescrash.errors import InvalidParameterError
 from bayescrash.inference.convergence import RULE
 from bayescrash.inference.synthetic import synthetic_recording
@@ -438,3 +444,18 @@ def test_mode_fitter_refuses_fewer_than_one_process(jobs):
     rec = synthetic_recording(model, BASE, np.random.default_rng(5), masses=("m2",))
     with pytest.raises(InvalidParameterError, match="jobs must be at least 1"):
         recording_fitter(rec, None, None, None, np.random.default_rng(0), jobs=jobs)
+
+
+def test_a_soft_front_and_a_late_clock_in_a_tie_are_both_reported():
+    """Within ONSET_TIE_NATS the other onset explanation is named; beyond it, not."""
+    tie = {"time_offset": 39.4, "soft_front": 39.7, "plastic_unloading": 3.0}
+    note = onset_equivalence_caveat(["soft_front"], tie)
+    assert len(note) == 1 and "time offset explains the accelerations as well" in note[0]
+    assert "+39.4 against +39.7" in note[0]
+    other = onset_equivalence_caveat(["time_offset"], tie)
+    assert len(other) == 1 and "progressive stiffness (as soft front)" in other[0]
+    apart = {"time_offset": 30.0, "soft_front": 30.0 + ONSET_TIE_NATS + 0.1}
+    assert onset_equivalence_caveat(["soft_front"], apart) == []
+    assert onset_equivalence_caveat(["plastic_unloading"], tie) == []  # neither named
+    assert onset_equivalence_caveat(["soft_front", "time_offset"], tie) == []  # both named
+    assert onset_equivalence_caveat(["soft_front"], {"soft_front": 5.0}) == []  # one tried

@@ -25,15 +25,26 @@ def reference(extensions: dict, base=BASE, vehicle=VEHICLE, grid=GRID):
     k1, k2, c1, c2 = base
     m1, m2, v0 = vehicle.m1_kg, vehicle.m2_kg, vehicle.v0_mps
 
+    soft = extensions.get("soft_front", 0.0)
+
     def spring1(x):
+        # a soft front carries nothing over its depth, then the paper's spring on the rest
+        if soft > 0.0 and x < soft:
+            return 0.0
         beta = extensions.get("progressive_stiffness")
         if beta is None or x <= 0:
-            return k1 * x
-        return k1 * x * max(1.0 + beta * x / REFERENCE_CRUSH_M, 0.1)
+            return k1 * (x - soft)
+        return k1 * (x - soft) * max(1.0 + beta * x / REFERENCE_CRUSH_M, 0.1)
+
+    def damper1(x, v):
+        # with a soft front the damper comes in linearly over 10 mm beyond the depth
+        if soft <= 0.0:
+            return c1 * v
+        return c1 * v * min(max(x - soft, 0.0) / 0.01, 1.0)
 
     def forces(y):
         x1, x2, v1, v2, xmax = y
-        fs1, fd1 = spring1(x1), c1 * v1
+        fs1, fd1 = spring1(x1), damper1(x1, v1)
         if "rate_hardening" in extensions and v1 > 0 and fs1 > 0:
             # Cowper-Symonds 1 + beta (v / 10 m/s)^(1/5) on the loading curve, with v
             # shifted by 0.1 m/s and renormalised so that its slope stays finite at v = 0
@@ -42,7 +53,7 @@ def reference(extensions: dict, base=BASE, vehicle=VEHICLE, grid=GRID):
         if "quadratic_damping" in extensions:
             fd1 += extensions["quadratic_damping"] * v1 * abs(v1)
         r = extensions.get("plastic_unloading")
-        if r is not None and x1 < xmax and xmax > 0:
+        if r is not None and x1 < xmax and xmax > 0 and spring1(xmax) > 0:
             fmax = spring1(xmax)
             fs1 = fmax - r * fmax / xmax * (xmax - x1)
         if "contact_separation" in extensions and (x1 < 0 or fs1 + fd1 <= 0):
@@ -78,6 +89,11 @@ CASES = {
     "quadratic_damping": ({"quadratic_damping": 3000.0}, [3000.0]),
     "rate_hardening": ({"rate_hardening": 0.6}, [0.6]),
     "rate+plastic": ({"rate_hardening": 0.6, "plastic_unloading": 6.0}, [0.6, 6.0]),
+    "soft_front": ({"soft_front": 0.08}, [0.08]),
+    "soft+plastic+separation": (
+        {"soft_front": 0.08, "plastic_unloading": 6.0, "contact_separation": True},
+        [0.08, 6.0],
+    ),
 }
 
 
@@ -98,6 +114,8 @@ def test_against_solve_ivp(case):
     if "plastic_unloading" in laws:
         expected = ref_y[4].max() * (1 - 1 / laws["plastic_unloading"])
         assert res["permanent_crush_m"][0] == pytest.approx(expected, rel=1e-4)
+    elif "soft_front" in laws:  # an elastic main structure keeps the crushed bumper
+        assert res["permanent_crush_m"][0] == pytest.approx(laws["soft_front"], rel=1e-9)
 
 
 def test_no_extension_agrees_with_exact_linear_solver():

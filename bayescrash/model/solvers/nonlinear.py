@@ -132,16 +132,19 @@ def simulate_extended(
 
 
 def permanent_crush(model, theta: np.ndarray, h_final: np.ndarray) -> np.ndarray:
-    """Sum of the extensions' permanent-crush contributions, shape (n_sets,).
+    """The largest of the extensions' permanent sets, shape (n_sets,).
 
     An elastic front (the paper's model) recovers fully: zero. Extensions that
-    keep a permanent set report it from their final history variables.
+    keep a permanent set report it from their final history variables, each as the
+    crush the unloaded front keeps by that extension's law, measured from contact (a
+    set of plastic unloading already includes a soft front's depth), so the front's
+    set is the largest of them, not their sum.
     """
     total = np.zeros(theta.shape[0])
     h_off = 0
     slices = model.extension_slices()
     for ext in model.extensions:
         h = h_final[:, h_off : h_off + ext.n_history]
-        total += ext.permanent_crush(h, theta[:, slices[ext.name]])
+        total = np.maximum(total, ext.permanent_crush(h, theta[:, slices[ext.name]]))
         h_off += ext.n_history
     return total
