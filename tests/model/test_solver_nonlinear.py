@@ -173,3 +173,30 @@ def test_rebound_velocity_reported():
     assert elastic["rebound_velocity_mps"][0] < plastic["rebound_velocity_mps"][0] < 0
     vcg = (VEHICLE.m1_kg * elastic["v1"] + VEHICLE.m2_kg * elastic["v2"]) / VEHICLE.test_mass_kg
     assert elastic["rebound_velocity_mps"][0] == pytest.approx(vcg.min(), rel=1e-12)
+
+
+def test_a_soft_front_is_a_late_contact_in_the_accelerations_but_not_in_the_crush():
+    """Depth d with no damper to ramp in == contact d / v0 late, against the exact solver.
+
+    Until the front unloads back past the depth: below it the soft front carries nothing,
+    where the paper's spring would pull the car back.
+    """
+    depth = 0.12
+    base = np.r_[BASE[0], BASE[1], 1e2, BASE[3]]  # c1 at its lower bound: no ramp to speak of
+    soft = CrashModel(VEHICLE, ["soft_front"]).simulate(np.r_[base, depth][None], GRID)
+    from bayescrash.model.solvers.linear import simulate_linear
+
+    late = simulate_linear(
+        base, VEHICLE.m1_kg, VEHICLE.m2_kg, VEHICLE.v0_mps, GRID, t_contact=depth / VEHICLE.v0_mps
+    )
+    x1 = soft["x1"][0]
+    engaged = np.arange(x1.size) < np.argmax(x1) + np.argmax(x1[np.argmax(x1) :] < depth)
+    assert 0.3 * x1.size < engaged.sum() < x1.size  # the front unloads past it in the grid
+    # engagement falls inside an integration step, where the fixed-step integrator
+    # meets the kink (measured 5e-3 of the peak in a1); a missing k1 d shift is 100%
+    for name in ("a1", "a2"):
+        peak = np.abs(late[name]).max()
+        assert np.abs(soft[name][0] - late[name].ravel())[engaged].max() < 1e-2 * peak, name
+    # the same pulse, but the soft front's crush counts the depth
+    np.testing.assert_allclose(soft["x1"][0].max(), late["x1"].max() + depth, rtol=1e-3)
+    assert soft["permanent_crush_m"][0] == pytest.approx(depth)
