@@ -1,4 +1,4 @@
-"""Soft front: the bumper system crushes at a low force before the main structure engages.
+"""Soft front: the bumper system crushes at next to no force before the main structure engages.
 
 The second form of the ``progressive_stiffness`` mechanism (the front stiffens with
 crush): the front element carries no force over its first ``soft_depth_m`` of crush
@@ -37,13 +37,13 @@ def front_hook(fs, fd, x, v, h, ho, p, po, commit):  # pragma: no cover - jit
 
 @register
 class SoftFront(Extension):
-    """The bumper system crushes at a low force before the main structure engages."""
+    """The bumper system crushes at next to no force before the main structure engages."""
 
     name = "soft_front"
     mechanism = "progressive_stiffness"
     meaning = (
-        "the bumper system crushes at a low force over its first millimetres before "
-        "the main structure engages"
+        "the bumper system crushes, carrying next to no force, over the first "
+        "centimetres before the main structure engages"
     )
     phase = "onset"
     order = 1
