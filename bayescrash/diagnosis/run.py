@@ -524,11 +524,10 @@ def recording_fitter(
     obs = observations_from_recording(rec, channels, window or diagnosis_window(rec, channels))
     vehicle = Vehicle.from_metadata(rec.metadata)
     crush = rec.metadata.static_crush_mm if np.size(rec.metadata.static_crush_mm) else None
-    departures = [
-        t
-        for t in (departure_time(o.values, o.grid.t0_s, o.grid.dt_s) for o in obs if contact_bound)
-        if t is not None
-    ]
+    departures = (
+        [departure_time(o.values, o.grid.t0_s, o.grid.dt_s) for o in obs] if contact_bound else []
+    )
+    departures = [t for t in departures if t is not None]
     make_fit = ModeFitter(
         vehicle,
         obs,
