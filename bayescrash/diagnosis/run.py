@@ -595,7 +595,10 @@ def explain(d: Diagnosis) -> str:
             f"ELPD and changes the RMSE from {checks.rmse(base):.1f} to "
             f"{checks.rmse(final):.1f} m/s^2.",
             *measurement_caveats(d.ranking.mechanisms, means, earliest_departure(d.extras)),
-            *onset_equivalence_caveat(d.ranking.mechanisms, first_step_evidence(d.ranking)),
+            *onset_equivalence_caveat(
+                d.ranking.mechanisms,
+                {r["extension"]: r["delta_log_evidence"] for r in d.ranking.candidate_table()},
+            ),
         ]
     )
 
@@ -606,11 +609,6 @@ ONSET_TIE_NATS = 2.0
 #: The two laws that give the same accelerations: a clock that starts ``tau`` early and
 #: a front that crushes ``v0 tau`` before it carries force.
 ONSET_TWINS = ("time_offset", "soft_front")
-
-
-def first_step_evidence(ranking: Ranking) -> dict[str, float]:
-    """Log Bayes factor of each first-step candidate over the linear model."""
-    return {name: log_bayes_factor(fit, ranking.baseline) for name, fit in ranking.screened.items()}
 
 
 def onset_equivalence_caveat(mechanisms: Sequence[str], first_step: dict[str, float]) -> list[str]:
