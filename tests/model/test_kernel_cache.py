@@ -177,3 +177,17 @@ def test_a_changed_hook_source_gets_its_own_module(tmp_path, monkeypatch):
             unregister(Scaled.name)
         names.append(sorted(p.name for p in (tmp_path / "cache" / "kernels").glob("rk4_*.py")))
     assert len(names[0]) == 1 and len(names[1]) == 2
+
+
+def test_a_changed_imported_constant_changes_the_module(monkeypatch):
+    """A constant a hook imports from another module is frozen into the kernel: it is hashed."""
+    from bayescrash.model.physics import soft_front
+
+    model = CrashModel(Vehicle(375.0, 1125.0, 15.6), ("soft_front",))
+    before = kernel_cache.generated_source(model)[0]
+    assert "DAMPER_ENGAGE_M=0.01" in kernel_cache._constants_of(soft_front.front_hook)
+    monkeypatch.setattr(soft_front, "DAMPER_ENGAGE_M", 0.02)
+    after = kernel_cache.generated_source(model)[0]
+    assert before != after  # a new digest, so a new module: the old kernel is not loaded
+    monkeypatch.undo()
+    assert kernel_cache.generated_source(model)[0] == before

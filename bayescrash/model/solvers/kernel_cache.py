@@ -74,6 +74,28 @@ def _source_of(hook) -> str | None:
         return None
 
 
+def _constants_of(hook, seen: set | None = None) -> str:
+    """Numbers the hook's code (and each jitted helper it calls) reads from its globals.
+
+    A constant imported from another module (``soft_front`` reads ``rail_load_path``'s
+    ``DAMPER_ENGAGE_M``) is frozen into the compiled kernel, but it is not in the hook's
+    own source: without it in the digest, changing it would load a stale kernel.
+    """
+    func = getattr(hook, "py_func", hook)
+    seen = set() if seen is None else seen
+    if id(func) in seen or not hasattr(func, "__code__"):
+        return ""
+    seen.add(id(func))
+    parts = []
+    for name in func.__code__.co_names:
+        value = func.__globals__.get(name)
+        if isinstance(value, (bool, int, float)):
+            parts.append(f"{name}={value!r}")
+        elif hasattr(value, "py_func"):  # a jitted helper: its constants too
+            parts.append(_constants_of(value, seen))
+    return ";".join(p for p in parts if p)
+
+
 def _element(hook_attribute: str) -> str:
     """``"front_hook"`` -> ``"front"``: the element's name in the generated source."""
     return hook_attribute.removesuffix("_hook")
@@ -106,7 +128,7 @@ def generated_source(model) -> tuple[str, dict[str, object], bool]:
     """
     hooks: dict[str, object] = {}
     laws: dict[str, list] = {which: [] for which in FORCE_HOOKS}
-    sources = []  # the hooks' module sources, read once: their digest goes in the header
+    sources = []  # the hooks' module sources and constants: their digest goes in the header
     h_off, p_off = 0, 4
     for i, ext in enumerate(model.extensions):
         for which in FORCE_HOOKS:
@@ -116,7 +138,8 @@ def generated_source(model) -> tuple[str, dict[str, object], bool]:
             glob = f"_{_element(which)}_{i}_{ext.name}"
             hooks[glob] = hook
             laws[which].append((glob, h_off, p_off))
-            sources.append(_source_of(hook))
+            source = _source_of(hook)
+            sources.append(None if source is None else source + "\0" + _constants_of(hook))
         h_off += ext.n_history
         p_off += len(ext.parameters)
     digest = hashlib.sha256(
