@@ -160,8 +160,6 @@ def predictive(name: str) -> dict | None:
     vehicle = Vehicle(side["m1_kg"], side["m2_kg"], side["impact_speed_kmh"] / 3.6)
     dt = 1e-4
     met = propagate(theta, vehicle, dt, round(HORIZON_S / dt) + 1, "m2")
-    # the paper's model is elastic: it keeps no permanent crush (0 for every draw)
-    met = {**met, "permanent_crush_m": np.zeros(theta.shape[0])}
     summary = json.loads((out / "summary.json").read_text())
     res = {"converged": bool(summary.get("converged")), "n_draws": int(theta.shape[0])}
     return {**res, **predicted_quantiles(met)}
@@ -171,12 +169,14 @@ def predicted_quantiles(met: dict[str, np.ndarray]) -> dict[str, dict | None]:
     """5/50/95 % quantiles of the five truth quantities from ``propagate`` metrics.
 
     ``met`` holds ``propagate``'s metrics of the draws (compartment ``m2``); the
-    rebound is taken as a speed and the peak deceleration as a positive number, as the
-    truth files give them. A quantity with no finite draw is None.
+    permanent crush is the crush at which the car leaves the barrier, as the diagnosis
+    predicts it (``separation_crush_m``); the rebound is taken as a speed and the peak
+    deceleration as a positive number, as the truth files give them. A quantity with no
+    finite draw is None.
     """
     values = {
         "dynamic_crush_m": met["dynamic_crush_m"],
-        "permanent_crush_m": met["permanent_crush_m"],
+        "permanent_crush_m": met["separation_crush_m"],
         "rebound_velocity_mps": np.abs(met["rebound_velocity_mps"]),
         "olc_mps2": met["olc_mps2"],
         "peak_compartment_decel_mps2": -met["peak_accel_m2_mps2"],

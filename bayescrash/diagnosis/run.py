@@ -45,6 +45,7 @@ from bayescrash.model.physics import (
 from bayescrash.model.vehicle import Vehicle
 from bayescrash.propagation.model_form import SCALES, allowance, channel_configuration
 from bayescrash.propagation.occupant import RestraintPriors
+from bayescrash.propagation.propagate import separation_crush
 from bayescrash.propagation.sensor import (
     SensorKinematics,
     sensor_kinematics,
@@ -235,11 +236,11 @@ def barrier_force(lik: CrashLikelihood, theta: np.ndarray, end_s: float = 0.3) -
     dict
         ``times`` (n,), ``raw`` and ``filtered`` (n_draws, n) in N, from
         ``-BARRIER_LEAD_S``; ``contact_s`` (n_draws,); ``response``, the simulator's
-        :class:`~bayescrash.model.solvers.response.Response` (``v1``, ``v2`` and the
-        scalars).
+        :class:`~bayescrash.model.solvers.response.Response` (``v1``, ``v2``, ``x1``
+        and the scalars).
     """
     grid = TimeGrid(-BARRIER_LEAD_S, lik.dt, round((end_s + BARRIER_LEAD_S) / lik.dt) + 1)
-    resp = lik.model.simulate(theta, grid, ("barrier_force", "v1", "v2"))
+    resp = lik.model.simulate(theta, grid, ("barrier_force", "v1", "v2", "x1"))
     raw = np.asarray(resp["barrier_force"], dtype=float)
     return {
         "times": grid.times,
@@ -256,11 +257,15 @@ def predicted_quantities(fit: CandidateFit, rng: np.random.Generator, n_draws: i
     The barrier force is the model's front-element force after CFC60 (as load cells
     are reported): its peak, the time of the peak, the impulse and the force at
     contact (the Kelvin damper's ``c1 v0`` step; docs/diagnosis.md#predicted-quantities).
-    ``at_sensor`` adds, per fitted channel of a mass, the pulse metrics at that sensor
-    with the discrepancy the recording showed (:func:`sensor_predictions`);
-    ``model_form`` the barrier force's intervals widened by the model-form allowance
-    fitted on a development set (:mod:`bayescrash.propagation.model_form`; the
-    at-sensor metrics carry theirs in their own block).
+    The permanent crush is the front's crush when the car leaves the barrier
+    (:func:`~bayescrash.propagation.propagate.separation_crush`); ``law_set_m``, the
+    set the model's own front law keeps (zero for an elastic front), is what the
+    static-crush evidence is compared with. ``at_sensor`` adds, per fitted channel of a
+    mass, the pulse metrics at that sensor with the discrepancy the recording showed
+    (:func:`sensor_predictions`); ``model_form`` the barrier force's intervals widened
+    by the model-form allowance fitted on a development set
+    (:mod:`bayescrash.propagation.model_form`; the at-sensor metrics carry theirs in
+    their own block).
     """
     lik = fit.likelihood
     draws = fit.theta_draws if fit.theta_draws is not None else fit.theta_map[None, :]
@@ -280,10 +285,11 @@ def predicted_quantities(fit: CandidateFit, rng: np.random.Generator, n_draws: i
     rows = np.arange(sub.shape[0])
     first = np.minimum(np.searchsorted(times, bf["contact_s"], side="right"), times.size - 1)
     at_contact = bf["raw"][rows, first]
-    crush = resp["permanent_crush_m"]
+    crush = separation_crush(resp["x1"], bf["raw"])
     rebound = v_cg.min(axis=1)
     spreads = {
         "permanent_crush_m": stats(crush),
+        "law_set_m": stats(resp["permanent_crush_m"]),
         "barrier_force_peak_N": stats(peak),
         "barrier_force_peak_time_s": stats(peak_t),
         "barrier_impulse_Ns": stats(impulse),

@@ -35,6 +35,7 @@ __all__ = [
     "prob_lower",
     "propagate",
     "sensitivity",
+    "separation_crush",
     "spread",
 ]
 
@@ -62,6 +63,7 @@ METRIC_NAMES: tuple[str, ...] = (
     "chest_decel_peak_mps2",
     "chest_clip3ms_mps2",
     "permanent_crush_m",
+    "separation_crush_m",
 )
 
 #: Units of each metric, for tables.
@@ -125,6 +127,45 @@ def _metrics_kernel(hist, dt, lo, hi, comp, v0, rates, n_clip, out):  # pragma: 
         out[s, 11] = olc
         chest_row(h[comp], dt, rates[s, 0], rates[s, 1], rates[s, 2], chest)
         out[s, 12], out[s, 13] = chest_peak_clip(chest, n_clip, scratch)
+
+
+def separation_crush(x1: np.ndarray, front_force: np.ndarray) -> np.ndarray:
+    """The front's crush when the car leaves the barrier: the tested car's permanent crush.
+
+    ``x1`` at the first sample after its maximum where the front force no longer pushes
+    (``<= 0``), at the last sample when the front still pushes at the end of the grid.
+    A rate-independent structure unloads elastically while it still touches the
+    barrier, so the force reaches zero where the structure is free of load: at its
+    permanent set. The point is fixed by the pulse (the travel back from the maximum
+    crush), whatever unloading law a model uses: an elastic lumped spring, which would
+    spring back to zero after leaving the barrier, is read where it leaves; the set of
+    ``plastic_unloading`` is reached there when the damper carries no force. The
+    diagnosis predicts a recorded car's permanent crush by it; ``permanent_crush_m`` of
+    :func:`propagate` is the set of the model's own law, the answer for a design the
+    model stands for (docs/diagnosis.md#predicted-quantities).
+
+    Parameters
+    ----------
+    x1 : ndarray, shape (n_sets, n_samples)
+        Front crush (m) on a uniform grid that starts at or before contact.
+    front_force : ndarray, shape (n_sets, n_samples)
+        Force (N) of the front on the barrier, positive pushing.
+
+    Returns
+    -------
+    ndarray, shape (n_sets,)
+    """
+    x1 = np.atleast_2d(np.asarray(x1, dtype=float))
+    front_force = np.atleast_2d(np.asarray(front_force, dtype=float))
+    if x1.shape != front_force.shape:
+        raise InvalidParameterError(
+            f"x1 {x1.shape} and front_force {front_force.shape} must have the same shape"
+        )
+    n, m = x1.shape
+    after_max = np.arange(m)[None, :] >= np.argmax(x1, axis=1)[:, None]
+    free = after_max & (front_force <= 0.0)
+    j = np.where(free.any(axis=1), np.argmax(free, axis=1), m - 1)
+    return x1[np.arange(n), j]
 
 
 def _window_indices(window: tuple[float, float] | None, dt: float, n: int) -> tuple[int, int]:
@@ -222,6 +263,7 @@ def propagate(
     comp = 0 if compartment == "m1" else 1
     out = np.empty((theta.shape[0], len(METRIC_NAMES)))
     permanent = out[:, METRIC_NAMES.index("permanent_crush_m")]
+    separation = out[:, METRIC_NAMES.index("separation_crush_m")]
     step = max(1, int(chunk))
     buffer = np.empty((len(HISTORY_OUTPUTS), step, n)) if model.is_linear else None
     for start in range(0, theta.shape[0], step):
@@ -234,6 +276,7 @@ def propagate(
             resp = model.simulate(theta[sl], grid, HISTORY_OUTPUTS)
             hist = np.stack([resp[name] for name in HISTORY_OUTPUTS])
         permanent[sl] = resp.scalars["permanent_crush_m"]
+        separation[sl] = separation_crush(hist[4], hist[6])
         _metrics_kernel(
             hist, dt, lo, hi, comp, model.vehicle.v0_mps, np.ascontiguousarray(rates[sl]),
             clip_samples(dt), out[sl],

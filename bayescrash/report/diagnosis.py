@@ -349,7 +349,10 @@ def write_report(diagnosis, summary: dict, out_dir: Path) -> dict[str, Path]:
     pred = summary["predicted"]
     caption = (
         f"Predictions of the {pred['model']} model; barrier force after "
-        f"CFC{pred.get('barrier_force_cfc', 60)}, as load cells are reported"
+        f"CFC{pred.get('barrier_force_cfc', 60)}, as load cells are reported; "
+        "permanent_crush_m is the front's crush when the car leaves the barrier, "
+        "law_set_m the set of the model's own front law (zero for an elastic one), which "
+        "the crush profile is weighed against"
     )
     spreads = pred["spreads"]
     if "barrier_force_at_contact_N" in spreads:

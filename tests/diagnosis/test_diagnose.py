@@ -124,6 +124,27 @@ def test_clear_case_is_named_and_fit_improves(separation_diagnosis):
     assert d["extended"]["same_as_baseline"] is False
 
 
+def test_the_elastic_front_is_predicted_to_keep_the_crush_it_leaves_the_barrier_with(
+    separation_diagnosis,
+):
+    """Known truth: where the generating model's front leaves the barrier (its law is
+    elastic, so the set of its law is zero; the recording cannot show the spring-back
+    after separation that a real crushed front does not make)."""
+    from bayescrash.propagation.propagate import separation_crush
+    from bayescrash.signal.grid import TimeGrid
+
+    pred = separation_diagnosis.to_json()["predicted"]
+    model = CrashModel(Vehicle(400.0, 1200.0, 15.6), ["contact_separation"])
+    resp = model.simulate(BASE[None, :], TimeGrid(0.0, 1e-4, 3000), ("x1", "barrier_force"))
+    truth = separation_crush(resp["x1"], resp["barrier_force"])[0]
+    assert truth > 0.3 * resp["x1"].max()
+    s = pred["spreads"]["permanent_crush_m"]
+    assert s["q05"] <= truth <= s["q95"], (truth, s)
+    assert s["q95"] - s["q05"] < 0.2 * truth  # measured 0.155 (short chains, 3 % noise)
+    assert pred["permanent_crush_m"] == s["mean"]
+    assert pred["spreads"]["law_set_m"]["q95"] == 0.0
+
+
 def test_predictions_at_the_sensor_cover_the_generating_model(separation_diagnosis):
     """Known truth: the pulse of the model that made the recording, at its m2 sensor."""
     from bayescrash.signal import cfc_filter

@@ -24,6 +24,14 @@ VEH = Vehicle(424.0, 1272.0, 15.62)
 DT, N = 1e-4, 2001
 
 
+def first_free_crush(x1: np.ndarray, force: np.ndarray) -> float:
+    """Reference of separation_crush, one trajectory by a loop."""
+    for i in range(int(np.argmax(x1)), x1.size):
+        if force[i] <= 0.0:
+            return float(x1[i])
+    return float(x1[-1])
+
+
 def draws(n: int, seed: int = 0) -> np.ndarray:
     rng = np.random.default_rng(seed)
     return np.column_stack(
@@ -58,6 +66,7 @@ def direct(theta, restraint, compartment="m2"):
             "chest_decel_peak_mps2": chest["chest_decel_peak_mps2"][0],
             "chest_clip3ms_mps2": chest["chest_clip3ms_mps2"][0],
             "permanent_crush_m": 0.0,  # the linear model is elastic
+            "separation_crush_m": first_free_crush(resp["x1"][0], resp["barrier_force"][0]),
         })  # fmt: skip
     return {k: np.array([r[k] for r in rows]) for k in rows[0]}
 
