@@ -76,7 +76,7 @@ def predict_one(path: str, channels: list[str] | None = None) -> dict:
     corrected = predicted_quantiles(
         {
             "dynamic_crush_m": sensor["dynamic_crush_m"],
-            "permanent_crush_m": sensor["crush_at_rebound_end_m"],
+            "separation_crush_m": sensor["crush_at_rebound_end_m"],
             "rebound_velocity_mps": -sensor["rebound_velocity_mps"],
             "olc_mps2": sensor["olc_mps2"],
             "peak_accel_m2_mps2": -sensor["peak_decel_mps2"],
