@@ -73,6 +73,8 @@ def predict_one(path: str, channels: list[str] | None = None) -> dict:
     met = propagate(theta, model.vehicle, DT_S, round(HORIZON_S / DT_S) + 1, "m2", model=model)
     kin = sensor_kinematics(lik, draws[idx], rng, end_s=HORIZON_S)
     sensor = sensor_metrics(kin)
+    # keyed as propagate's metrics, which predicted_quantiles reads; at the sensor the
+    # permanent crush is the displacement at the end of the rebound
     corrected = predicted_quantiles(
         {
             "dynamic_crush_m": sensor["dynamic_crush_m"],
