@@ -45,6 +45,8 @@ import numpy as np
 from truth_coverage import truth_barrier
 
 BARRIER_QUANTITIES = ("barrier_force_peak_N", "barrier_force_peak_time_s")
+#: Predictions of the model alone (``predicted.spreads``) -> the truth file's quantity.
+MODEL_TRUTH = {"permanent_crush_m": "permanent_crush_m"}
 #: At-sensor metric of the compartment channel -> the truth file's quantity.
 SENSOR_TRUTH = {
     "peak_decel_mps2": "peak_compartment_decel_mps2",
@@ -54,7 +56,7 @@ SENSOR_TRUTH = {
     "olc_mps2": "olc_mps2",
     "time_zero_velocity_s": "time_zero_velocity_recording_clock_s",
 }
-QUANTITIES = BARRIER_QUANTITIES + tuple(f"at_sensor.{m}" for m in SENSOR_TRUTH)
+QUANTITIES = BARRIER_QUANTITIES + tuple(MODEL_TRUTH) + tuple(f"at_sensor.{m}" for m in SENSOR_TRUTH)
 
 
 def run_one(path: str, channels: list[str] | None) -> dict:
@@ -76,9 +78,12 @@ def run_one(path: str, channels: list[str] | None) -> dict:
     for q, t in zip(BARRIER_QUANTITIES, ("peak_N", "peak_time_s"), strict=True):
         s = pred["spreads"][q]
         row[q] = {"q05": s["q05"], "q95": s["q95"], "mean": s["mean"], "truth": truth[t]}
+    truths = json.loads(Path(path).with_suffix(".truth.json").read_text())
+    for q, key in MODEL_TRUTH.items():
+        s = pred["spreads"][q]
+        row[q] = {"q05": s["q05"], "q95": s["q95"], "mean": s["mean"], "truth": truths[key]}
     sensors = [v for v in pred["at_sensor"].values() if v["mass"] == "m2"]
     if sensors:
-        truths = json.loads(Path(path).with_suffix(".truth.json").read_text())
         for metric, key in SENSOR_TRUTH.items():
             s = sensors[0][metric]
             row[f"at_sensor.{metric}"] = {"q05": s["q05"], "q95": s["q95"], "mean": s["mean"],
@@ -118,6 +123,19 @@ def cmd_run(args) -> int:
     return 0
 
 
+def _groups(rows: list[dict], q: str) -> dict[str, list[dict]]:
+    """Rows with a finite interval and truth of ``q``, by their correction's key
+    (configuration, and stratum for a stratified quantity)."""
+    from bayescrash.propagation.model_form import allowance_key
+
+    out: dict[str, list[dict]] = {}
+    for r in rows:
+        if _finite(r.get(q)):
+            key = allowance_key(q, r["configuration"], r["mechanisms"])
+            out.setdefault(key, []).append(r)
+    return dict(sorted(out.items()))
+
+
 def cmd_fit(args) -> int:
     from bayescrash.propagation.model_form import (
         MODEL_FORM_FILE,
@@ -127,27 +145,26 @@ def cmd_fit(args) -> int:
     )
 
     rows = read_rows(args.files)
-    table: dict = {
-        "fitted_on": args.source,
-        "date": datetime.date.today().isoformat(),
-        "coverage": TARGET_COVERAGE,
-        "corrections": {},
-    }
-    # corrections another script fitted (each with its own fitted_on) are kept
+    today = datetime.date.today().isoformat()
+    table: dict = {"fitted_on": args.source, "date": today, "coverage": TARGET_COVERAGE,
+                   "corrections": {}}  # fmt: skip
+    # entries these rows do not refit (another script's quantities, or a configuration
+    # not among the rows) are kept, each with the provenance it was fitted with
     if MODEL_FORM_FILE.exists():
-        old = json.loads(MODEL_FORM_FILE.read_text()).get("corrections", {})
-        table["corrections"].update({k: v for k, v in old.items() if k not in QUANTITIES})
+        old = json.loads(MODEL_FORM_FILE.read_text())
+        was = {"fitted_on": old.get("fitted_on", ""), "date": old.get("date", "")}
+        for q, entries in old.get("corrections", {}).items():
+            table["corrections"][q] = {
+                k: e if "fitted_on" in e else {**was, **e} for k, e in entries.items()
+            }
     for q in QUANTITIES:
-        table["corrections"][q] = {}
-        for cfg in sorted({r["configuration"] for r in rows}):
-            sel = [r[q] for r in rows if r["configuration"] == cfg and _finite(r.get(q))]
-            if not sel:
-                continue
+        fitted = table["corrections"].setdefault(q, {})
+        for key, sel in _groups(rows, q).items():
             fwd = SCALES[q][0]
-            lo, hi, y = (fwd(np.array([s[k] for s in sel])) for k in ("q05", "q95", "truth"))
+            lo, hi, y = (fwd(np.array([r[q][k] for r in sel])) for k in ("q05", "q95", "truth"))
             corr = conformal_correction(lo, hi, y, TARGET_COVERAGE)
-            table["corrections"][q][cfg] = {"correction": corr, "n": len(sel)}
-            print(f"{q:28s} {cfg:20s} n={len(sel):3d} correction {corr:.4g} "
+            fitted[key] = {"correction": corr, "n": len(sel)}
+            print(f"{q:34s} {key:30s} n={len(sel):3d} correction {corr:.4g} "
                   f"(raw coverage {np.mean((lo <= y) & (y <= hi)):.0%})")  # fmt: skip
     MODEL_FORM_FILE.write_text(json.dumps(table, indent=1) + "\n")
     print(f"written to {MODEL_FORM_FILE}")
@@ -160,23 +177,22 @@ def cmd_score(args) -> int:
     rows = read_rows(args.files)
     result = {}
     for q in QUANTITIES:
-        for cfg in sorted({r["configuration"] for r in rows}):
-            sel = [r[q] for r in rows if r["configuration"] == cfg and _finite(r.get(q))]
-            if not sel:
-                continue
-            y = np.array([s["truth"] for s in sel])
-            raw = np.mean([s["q05"] <= s["truth"] <= s["q95"] for s in sel])
+        for key, sel in _groups(rows, q).items():
+            ent = [r[q] for r in sel]
+            y = np.array([s["truth"] for s in ent])
+            raw = np.mean([s["q05"] <= s["truth"] <= s["q95"] for s in ent])
             # the bundled corrections (fitted on another set) applied to these intervals
-            wid = [(allowance(q, cfg, s["q05"], s["q95"]), s["truth"]) for s in sel]
+            wid = [(allowance(q, r["configuration"], r[q]["q05"], r[q]["q95"], r["mechanisms"]),
+                    r[q]["truth"]) for r in sel]  # fmt: skip
             wid = [(a, t) for a, t in wid if a is not None]
             cov = np.mean([a["q05"] <= t <= a["q95"] for a, t in wid]) if wid else float("nan")
             width = np.median([a["q95"] - a["q05"] for a, _ in wid]) if wid else float("nan")
-            err = np.median(np.abs(np.array([s["mean"] for s in sel]) - y) / np.abs(y))
-            result[f"{q}/{cfg}"] = {"n": len(sel), "coverage_posterior": float(raw),
+            err = np.median(np.abs(np.array([s["mean"] for s in ent]) - y) / np.abs(y))
+            result[f"{q}/{key}"] = {"n": len(sel), "coverage_posterior": float(raw),
                                     "coverage_with_allowance": float(cov),
                                     "median_width_with_allowance": float(width),
                                     "median_rel_error_of_mean": float(err)}  # fmt: skip
-            print(f"{q:28s} {cfg:20s} n={len(sel):3d} posterior {raw:4.0%}  with allowance "
+            print(f"{q:34s} {key:30s} n={len(sel):3d} posterior {raw:4.0%}  with allowance "
                   f"{cov:4.0%} (median width {width:.4g}); median error {err:.1%}")  # fmt: skip
     if args.out:
         Path(args.out).write_text(json.dumps(result, indent=1) + "\n")

@@ -262,10 +262,10 @@ def predicted_quantities(fit: CandidateFit, rng: np.random.Generator, n_draws: i
     set the model's own front law keeps (zero for an elastic front), is what the
     static-crush evidence is compared with. ``at_sensor`` adds, per fitted channel of a
     mass, the pulse metrics at that sensor with the discrepancy the recording showed
-    (:func:`sensor_predictions`); ``model_form`` the barrier force's intervals widened
-    by the model-form allowance fitted on a development set
-    (:mod:`bayescrash.propagation.model_form`; the at-sensor metrics carry theirs in
-    their own block).
+    (:func:`sensor_predictions`); ``model_form`` the barrier force's and the permanent
+    crush's intervals widened by the model-form allowance fitted on a development set
+    (:mod:`bayescrash.propagation.model_form`; the crush's by whether a bottoming out
+    is named; the at-sensor metrics carry theirs in their own block).
     """
     lik = fit.likelihood
     draws = fit.theta_draws if fit.theta_draws is not None else fit.theta_map[None, :]
@@ -297,9 +297,11 @@ def predicted_quantities(fit: CandidateFit, rng: np.random.Generator, n_draws: i
         "rebound_velocity_mps": stats(rebound),
     }
     config = channel_configuration(lik)
+    mechanisms = [mechanism_of(e) for e in fit.extensions]
     model_form = {}
     for name in (q for q in SCALES if q in spreads):
-        widened = allowance(name, config, spreads[name]["q05"], spreads[name]["q95"])
+        s = spreads[name]
+        widened = allowance(name, config, s["q05"], s["q95"], mechanisms)
         if widened is not None:
             model_form[name] = widened
     return {

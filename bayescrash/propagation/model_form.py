@@ -4,16 +4,18 @@ A posterior interval of the lumped model's barrier force is as wide as the param
 uncertainty; the two-mass force differs from a real front's by more. At the compartment
 sensor the prediction reads the recorded pulse, yet the recording is not the structure
 (mount, anti-alias filter) and the crush at the end of the rebound is not the crush
-after springback. The allowance widens each reported 90% interval by a split-conformal
-correction (conformalized quantile regression) fitted on a development set where the
-truth is known. See docs/calibration.md#model-form-allowance.
+after springback; the model's own permanent crush misses the set of a second crush
+zone. The allowance widens each reported 90% interval by a split-conformal correction
+(conformalized quantile regression) fitted on a development set where the truth is
+known, per channel configuration and, where the error depends on the final model's
+mechanisms, per stratum of them. See docs/calibration.md#model-form-allowance.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from functools import cache
 
 import numpy as np
@@ -25,8 +27,10 @@ from bayescrash.resources import MODEL_FORM as MODEL_FORM_FILE
 __all__ = [
     "MODEL_FORM_FILE",
     "SCALES",
+    "STRATA",
     "TARGET_COVERAGE",
     "allowance",
+    "allowance_key",
     "channel_configuration",
     "conformal_correction",
     "correction",
@@ -48,6 +52,7 @@ def _identity(x):
 SCALES: dict[str, tuple[Callable, Callable]] = {
     "barrier_force_peak_N": (np.log, np.exp),
     "barrier_force_peak_time_s": (_identity, _identity),
+    "permanent_crush_m": (_identity, _identity),
     "at_sensor.peak_decel_mps2": (np.log, np.exp),
     "at_sensor.dynamic_crush_m": (_identity, _identity),
     "at_sensor.crush_at_rebound_end_m": (_identity, _identity),
@@ -55,6 +60,37 @@ SCALES: dict[str, tuple[Callable, Callable]] = {
     "at_sensor.olc_mps2": (np.log, np.exp),
     "at_sensor.time_zero_velocity_s": (_identity, _identity),
 }
+
+
+def _bottoming_out(mechanisms: Sequence[str]) -> str:
+    return "bottoming_out" if "bottoming_out" in mechanisms else "no_bottoming_out"
+
+
+#: Quantities whose model-form error depends on the final model's mechanisms -> the
+#: stratum of a list of mechanisms. Their corrections are fitted and applied per
+#: stratum (Mondrian split conformal: the guarantee holds within each). The permanent
+#: crush: where a bottoming out is named, the structure crushed on into a second zone
+#: whose set the model's elastic second element gives back.
+STRATA: dict[str, Callable[[Sequence[str]], str]] = {"permanent_crush_m": _bottoming_out}
+
+
+def allowance_key(
+    quantity: str, configuration: str, mechanisms: Sequence[str] | None = None
+) -> str:
+    """Key of a correction of ``quantity`` in the table: the channel configuration,
+    with ``/<stratum>`` for a quantity of :data:`STRATA` (e.g.
+    ``"compartment/bottoming_out"``).
+
+    Raises
+    ------
+    ValueError
+        For a quantity of :data:`STRATA` without the final model's ``mechanisms``.
+    """
+    if quantity not in STRATA:
+        return configuration
+    if mechanisms is None:
+        raise ValueError(f"the allowance of {quantity} depends on the final model's mechanisms")
+    return f"{configuration}/{STRATA[quantity](mechanisms)}"
 
 
 def conformal_correction(
@@ -91,7 +127,13 @@ def _table() -> dict:
     return json.loads(MODEL_FORM_FILE.read_text())
 
 
-def allowance(quantity: str, configuration: str, q05: float, q95: float) -> dict | None:
+def allowance(
+    quantity: str,
+    configuration: str,
+    q05: float,
+    q95: float,
+    mechanisms: Sequence[str] | None = None,
+) -> dict | None:
     """The 90% interval ``[q05, q95]`` widened by the fitted correction, or None.
 
     Parameters
@@ -102,16 +144,20 @@ def allowance(quantity: str, configuration: str, q05: float, q95: float) -> dict
         :func:`channel_configuration` of the fit.
     q05, q95 : float
         The posterior interval.
+    mechanisms : sequence of str, optional
+        The final model's catalogue mechanisms; required for a quantity of
+        :data:`STRATA`.
 
     Returns
     -------
     dict or None
         ``q05``, ``q95`` (widened; on the linear scale not below zero), the
         ``correction`` on its ``scale``, the number ``n`` of development cases it was
-        fitted on and ``fitted_on`` (their provenance); None when no correction was
-        fitted for this quantity and configuration.
+        fitted on and ``fitted_on`` (their provenance), and ``key`` (the configuration
+        and stratum it was fitted for); None when no correction was fitted for them.
     """
-    entry = correction(quantity, configuration)
+    key = allowance_key(quantity, configuration, mechanisms)
+    entry = correction(quantity, key)
     if entry is None or not (math.isfinite(q05) and math.isfinite(q95)):
         return None
     fwd, inv = SCALES[quantity]
@@ -123,12 +169,16 @@ def allowance(quantity: str, configuration: str, q05: float, q95: float) -> dict
         "q05": lo,
         "q95": hi,
         "scale": "log" if fwd is np.log else "linear",
+        "key": key,
         **entry,
     }
 
 
-def correction(quantity: str, configuration: str) -> dict | None:
-    """The fitted correction of ``quantity`` under ``configuration``, or None.
+def correction(quantity: str, key: str) -> dict | None:
+    """The fitted correction of ``quantity`` under ``key``, or None.
+
+    ``key`` is a channel configuration, with its stratum for a quantity of
+    :data:`STRATA` (:func:`allowance_key`).
 
     Returns
     -------
@@ -139,7 +189,7 @@ def correction(quantity: str, configuration: str) -> dict | None:
         fitted with; None when none was fitted.
     """
     table = _table()
-    entry = table.get("corrections", {}).get(quantity, {}).get(configuration)
+    entry = table.get("corrections", {}).get(quantity, {}).get(key)
     if entry is None or not math.isfinite(entry["correction"]):
         return None
     return {

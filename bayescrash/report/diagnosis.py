@@ -373,13 +373,16 @@ def write_report(diagnosis, summary: dict, out_dir: Path) -> dict[str, Path]:
     if model_form:
         any_entry = next(iter(model_form.values()))
         doc.table(
-            ["with the model-form allowance", "q05", "q95", "correction", "scale"],
-            [[k, v["q05"], v["q95"], v["correction"], v["scale"]] for k, v in model_form.items()],
+            ["with the model-form allowance", "q05", "q95", "correction", "scale",
+             "fitted for", "n"],
+            [[k, v["q05"], v["q95"], v["correction"], v["scale"], v.get("key", ""), v["n"]]
+             for k, v in model_form.items()],
             "The 90% intervals above widened by the split-conformal correction that made such "
-            f"intervals cover the truth in 90% of {any_entry['n']} development cases "
-            f"({any_entry['fitted_on']}); simulated cars, so for a real front read them as "
-            "a lower bound on the model-form error (docs/calibration.md)",
-        )
+            "intervals cover the truth in 90% of n development cases fitted with the same "
+            "channels (and, for the permanent crush, the same answer to whether a bottoming "
+            f"out is named; {any_entry['fitted_on']}); simulated cars, so for a real front "
+            "read them as a lower bound on the model-form error (docs/calibration.md)",
+        )  # fmt: skip
     for name, block in pred.get("at_sensor", {}).items():
         widened = block.get("model_form", {})
         header = ["at the sensor", "mean", "q05", "q95"]

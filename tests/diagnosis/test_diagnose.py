@@ -236,13 +236,18 @@ def test_report_says_how_each_posterior_was_sampled(separation_diagnosis, tmp_pa
     named = step >= 0.5 * spreads["barrier_force_peak_N"]["mean"]
     assert named and "the Kelvin damper's c1 v0 step" in md
     # the bundled model-form corrections (fitted on the development set) widen the
-    # barrier force's intervals of a compartment-channel fit, and the report shows them
+    # barrier force's and the permanent crush's intervals of a compartment-channel fit,
+    # the crush's by the stratum of the final model (no bottoming out named here)
     widened = summary["predicted"]["model_form"]
-    assert set(widened) == {"barrier_force_peak_N", "barrier_force_peak_time_s"}
+    assert set(widened) == {"barrier_force_peak_N", "barrier_force_peak_time_s",
+                            "permanent_crush_m"}  # fmt: skip
     for name, w in widened.items():
         assert w["q05"] <= spreads[name]["q05"] and w["q95"] >= spreads[name]["q95"]
         assert w["n"] >= 20 and w["correction"] >= 0
-    assert "with the model-form allowance" in md
+    assert "bottoming_out" not in separation_diagnosis.mechanisms
+    assert widened["permanent_crush_m"]["key"] == "compartment/no_bottoming_out"
+    assert widened["barrier_force_peak_N"]["key"] == "compartment"
+    assert "with the model-form allowance" in md and "compartment/no_bottoming_out" in md
     # and the compartment sensor's metrics, in their own block
     block = summary["predicted"]["at_sensor"]["acc_m2"]
     assert {"peak_decel_mps2", "crush_at_rebound_end_m", "olc_mps2"} <= set(block["model_form"])

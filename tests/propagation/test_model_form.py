@@ -8,6 +8,7 @@ import pytest
 from bayescrash.propagation import model_form
 from bayescrash.propagation.model_form import (
     allowance,
+    allowance_key,
     channel_configuration,
     conformal_correction,
 )
@@ -53,6 +54,10 @@ def table(monkeypatch):
                 "engine": {"correction": -0.002, "n": 20},
             },
             "at_sensor.crush_at_rebound_end_m": {"compartment": {"correction": 0.03, "n": 20}},
+            "permanent_crush_m": {
+                "compartment/bottoming_out": {"correction": 0.12, "n": 15},
+                "compartment/no_bottoming_out": {"correction": 0.02, "n": 33},
+            },
         },
     }
     monkeypatch.setattr(model_form, "_table", lambda: fitted)
@@ -73,6 +78,26 @@ def test_allowance_widens_on_its_scale(table):
     c = allowance("at_sensor.crush_at_rebound_end_m", "compartment", 0.02, 0.40)
     assert (c["q05"], c["q95"], c["scale"]) == (0.0, pytest.approx(0.43), "linear")
     assert allowance("at_sensor.crush_at_rebound_end_m", "compartment", np.nan, 0.4) is None
+
+
+def test_a_stratified_quantity_takes_its_strata_correction(table):
+    """The permanent crush's allowance depends on whether a bottoming out is named."""
+    mechanisms = ["bottoming_out", "contact_separation"]
+    assert allowance_key("permanent_crush_m", "compartment", mechanisms) == (
+        "compartment/bottoming_out"
+    )
+    deep = allowance("permanent_crush_m", "compartment", 0.30, 0.34, mechanisms)
+    assert (deep["q05"], deep["q95"]) == (pytest.approx(0.18), pytest.approx(0.46))
+    assert (deep["key"], deep["n"]) == ("compartment/bottoming_out", 15)
+    plain = allowance("permanent_crush_m", "compartment", 0.30, 0.34, ["contact_separation"])
+    assert (plain["q05"], plain["q95"]) == (pytest.approx(0.28), pytest.approx(0.36))
+    none = allowance("permanent_crush_m", "compartment", 0.30, 0.34, [])
+    assert none["key"] == "compartment/no_bottoming_out"
+    # none fitted for this configuration; a quantity without strata keys by configuration
+    assert allowance("permanent_crush_m", "compartment+engine", 0.3, 0.34, mechanisms) is None
+    assert allowance_key("barrier_force_peak_N", "compartment", mechanisms) == "compartment"
+    with pytest.raises(ValueError, match="mechanisms"):
+        allowance("permanent_crush_m", "compartment", 0.30, 0.34)
 
 
 def test_channel_configuration():
