@@ -10,15 +10,18 @@ This script measures how much, with the truth simulator's truths as the referenc
 
 ``run``: diagnose every recording of SET_DIR with the defaults (or ``--channel ...``)
 and append, per recording, the reported 90% interval and mean of the barrier force
-peak and of its time (``predicted.spreads``) and of the compartment sensor's metrics
+peak, of its time and of the permanent crush (``predicted.spreads``) and of the
+compartment sensor's metrics
 (``predicted.at_sensor``), the named mechanisms and the truths (the barrier force's
 CFC60 peak and time; the quantities of ``SENSOR_TRUTH``; read after the diagnosis),
 to OUT (JSON lines; a rerun skips the recordings already there).
 
 ``fit``: the split-conformal corrections (conformalized quantile regression, Romano,
-Patterson and Candes 2019) of those intervals, per channel configuration, written to
-``bayescrash/resources/model_form.json``. Run it on the development set only
-(``python -m truthsim.make_sets --set calibration --seed 77``).
+Patterson and Candes 2019) of those intervals, per channel configuration (and, for a
+quantity of ``model_form.STRATA``, per stratum of the named mechanisms), written to
+``bayescrash/resources/model_form.json``; entries the rows do not refit are kept. Run
+it on the development set only (``python -m truthsim.make_sets --set calibration
+--seed 77``).
 
 ``score``: coverage of the reported intervals, and of the same intervals widened by
 the bundled corrections, on another set (the report set ``data/truth/calibration``),
