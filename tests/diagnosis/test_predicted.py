@@ -54,7 +54,8 @@ def test_impulse_is_the_momentum_the_barrier_takes():
     """With contact separation the wall's impulse is M (v0 + rebound speed of the CG)."""
     lik = likelihood(("contact_separation",))
     theta = theta_for(lik, {"k1": 9e5, "k2": 6e5, "c1": 2e4, "c2": 1e4})
-    fit = SimpleNamespace(likelihood=lik, theta_draws=theta, label="contact_separation")
+    fit = SimpleNamespace(likelihood=lik, theta_draws=theta, label="contact_separation",
+                          extensions=("contact_separation",))  # fmt: skip
     pred = predicted_quantities(fit, np.random.default_rng(0))
     veh = lik.model.vehicle
     expected = veh.test_mass_kg * (veh.v0_mps - pred["rebound_velocity_mps"])
