@@ -76,13 +76,13 @@ def run_case(channels, static_crush: bool, seed: int, extensions=DEFAULT_EXTENSI
 def physics(result, rng) -> dict:
     """Permanent crush, rebound and barrier force of the posterior draws.
 
-    The permanent crush is the front's crush when the car leaves the barrier, as the
-    diagnosis predicts it (``separation_crush``); ``law_set_m`` the set of the model's
-    own front law, which the static-crush term is compared with. Results files written
+    The permanent crush is the front's crush when the car leaves the barrier plus the
+    link's set, as the diagnosis predicts it (``kept_crush``); ``law_set_m`` the set of
+    the model's own front law, which the static-crush term is compared with. Results files written
     before 2026-12-24 hold the law's set as ``permanent_crush_m``.
     """
     from bayescrash.inference.calibrate import posterior_model_draws
-    from bayescrash.propagation.propagate import separation_crush
+    from bayescrash.propagation.propagate import kept_crush
     from bayescrash.signal import cfc_filter
     from bayescrash.signal.grid import TimeGrid
 
@@ -91,12 +91,13 @@ def physics(result, rng) -> dict:
     draws = posterior_model_draws(result.idata, names)
     sub = draws[rng.choice(draws.shape[0], min(400, draws.shape[0]), replace=False)]
     grid = TimeGrid(0.0, 1e-4, 3001)
-    resp = lik.model.simulate(sub, grid, ("barrier_force", "v1", "v2", "x1"))
+    resp = lik.model.simulate(sub, grid, ("barrier_force", "v1", "v2", "x1", "x2"))
     force = cfc_filter(resp["barrier_force"], 1e-4, 60)
     v = lik.model.vehicle
     v_cg = (v.m1_kg * resp["v1"] + v.m2_kg * resp["v2"]) / v.test_mass_kg
+    kept = kept_crush(lik.model, sub, resp["x1"], resp["x2"], resp["barrier_force"])
     return {
-        "permanent_crush_m": _q(separation_crush(resp["x1"], resp["barrier_force"])),
+        "permanent_crush_m": _q(kept),
         "law_set_m": _q(lik.predicted_crush(resp.scalars, sub.shape[0])),
         "rebound_velocity_cg_mps": _q(v_cg.min(axis=1)),
         "rebound_velocity_m2_mps": _q(resp["v2"].min(axis=1)),

@@ -45,7 +45,7 @@ from bayescrash.model.physics import (
 from bayescrash.model.vehicle import Vehicle
 from bayescrash.propagation.model_form import SCALES, allowance, channel_configuration
 from bayescrash.propagation.occupant import RestraintPriors
-from bayescrash.propagation.propagate import separation_crush
+from bayescrash.propagation.propagate import kept_crush
 from bayescrash.propagation.sensor import (
     SensorKinematics,
     sensor_kinematics,
@@ -236,11 +236,11 @@ def barrier_force(lik: CrashLikelihood, theta: np.ndarray, end_s: float = 0.3) -
     dict
         ``times`` (n,), ``raw`` and ``filtered`` (n_draws, n) in N, from
         ``-BARRIER_LEAD_S``; ``contact_s`` (n_draws,); ``response``, the simulator's
-        :class:`~bayescrash.model.solvers.response.Response` (``v1``, ``v2``, ``x1``
-        and the scalars).
+        :class:`~bayescrash.model.solvers.response.Response` (``v1``, ``v2``, ``x1``,
+        ``x2`` and the scalars).
     """
     grid = TimeGrid(-BARRIER_LEAD_S, lik.dt, round((end_s + BARRIER_LEAD_S) / lik.dt) + 1)
-    resp = lik.model.simulate(theta, grid, ("barrier_force", "v1", "v2", "x1"))
+    resp = lik.model.simulate(theta, grid, ("barrier_force", "v1", "v2", "x1", "x2"))
     raw = np.asarray(resp["barrier_force"], dtype=float)
     return {
         "times": grid.times,
@@ -257,8 +257,9 @@ def predicted_quantities(fit: CandidateFit, rng: np.random.Generator, n_draws: i
     The barrier force is the model's front-element force after CFC60 (as load cells
     are reported): its peak, the time of the peak, the impulse and the force at
     contact (the Kelvin damper's ``c1 v0`` step; docs/diagnosis.md#predicted-quantities).
-    The permanent crush is the front's crush when the car leaves the barrier
-    (:func:`~bayescrash.propagation.propagate.separation_crush`); ``law_set_m``, the
+    The permanent crush is the front's crush when the car leaves the barrier plus the
+    set the link keeps (:func:`~bayescrash.propagation.propagate.kept_crush`: a
+    bottoming out's closure beyond its gap); ``law_set_m``, the
     set the model's own front law keeps (zero for an elastic front), is what the
     static-crush evidence is compared with. ``at_sensor`` adds, per fitted channel of a
     mass, the pulse metrics at that sensor with the discrepancy the recording showed
@@ -285,7 +286,7 @@ def predicted_quantities(fit: CandidateFit, rng: np.random.Generator, n_draws: i
     rows = np.arange(sub.shape[0])
     first = np.minimum(np.searchsorted(times, bf["contact_s"], side="right"), times.size - 1)
     at_contact = bf["raw"][rows, first]
-    crush = separation_crush(resp["x1"], bf["raw"])
+    crush = kept_crush(lik.model, sub, resp["x1"], resp["x2"], bf["raw"])
     rebound = v_cg.min(axis=1)
     spreads = {
         "permanent_crush_m": stats(crush),

@@ -140,6 +140,34 @@ class CrashModel:
                 out[:, slices[ext.name]] = [p.neutral for p in ext.parameters]
         return out
 
+    def link_set(self, theta: np.ndarray, closure_max: np.ndarray) -> np.ndarray:
+        """Set the m1-m2 link keeps after the crash (m): the extensions' link sets, summed.
+
+        Zero for the paper's elastic link (:meth:`Extension.link_set`); each extension
+        reports the set of the structure its link law adds, so their sets add.
+
+        Parameters
+        ----------
+        theta : ndarray, shape (n_sets, n_parameters)
+        closure_max : ndarray, shape (n_sets,)
+            Largest closure of the link, ``max(x2 - x1)`` over the crash (m).
+
+        Returns
+        -------
+        ndarray, shape (n_sets,)
+        """
+        theta = self.check_theta(theta)
+        closure_max = np.asarray(closure_max, dtype=float)
+        if closure_max.shape != (theta.shape[0],):
+            raise InvalidParameterError(
+                f"closure_max must have shape ({theta.shape[0]},), got {closure_max.shape}"
+            )
+        total = np.zeros(theta.shape[0])
+        slices = self.extension_slices()
+        for ext in self.extensions:
+            total += ext.link_set(closure_max, theta[:, slices[ext.name]])
+        return total
+
     def contact_time_parameters(self) -> tuple[str, ...]:
         """Names of the parameters that move first contact (their sum is the contact time)."""
         return tuple(e.contact_time_parameter for e in self.extensions if e.contact_time_parameter)

@@ -31,6 +31,7 @@ __all__ = [
     "MEAN_WINDOW_S",
     "METRIC_NAMES",
     "METRIC_UNITS",
+    "kept_crush",
     "narrowing",
     "prob_lower",
     "propagate",
@@ -168,6 +169,39 @@ def separation_crush(x1: np.ndarray, front_force: np.ndarray) -> np.ndarray:
     return x1[np.arange(n), j]
 
 
+def kept_crush(
+    model: CrashModel, theta: np.ndarray, x1: np.ndarray, x2: np.ndarray, front_force: np.ndarray
+) -> np.ndarray:
+    """The crush a tested car keeps: the front's crush at separation plus the link's set.
+
+    :func:`separation_crush` reads the front element where the car leaves the barrier;
+    the m1-m2 link adds the set its law keeps (:meth:`CrashModel.link_set`: zero for
+    the paper's elastic link, the closure beyond the gap for a bottoming out, whose stop
+    stands for structure that crushes). The diagnosis's ``predicted.permanent_crush_m``
+    and :func:`propagate`'s ``separation_crush_m`` (docs/diagnosis.md#predicted-quantities).
+
+    Parameters
+    ----------
+    model : CrashModel
+        The model the draws belong to.
+    theta : ndarray, shape (n_sets, model.n_parameters)
+    x1, x2 : ndarray, shape (n_sets, n_samples)
+        Front and compartment displacements (m) on a uniform grid that starts at or
+        before contact and runs past separation.
+    front_force : ndarray, shape (n_sets, n_samples)
+        Force (N) of the front on the barrier, positive pushing.
+
+    Returns
+    -------
+    ndarray, shape (n_sets,)
+    """
+    x2 = np.atleast_2d(np.asarray(x2, dtype=float))
+    front = separation_crush(x1, front_force)
+    if x2.shape != np.atleast_2d(x1).shape:
+        raise InvalidParameterError(f"x2 {x2.shape} must have the shape of x1 {np.shape(x1)}")
+    return front + model.link_set(theta, np.max(x2 - np.atleast_2d(x1), axis=1))
+
+
 def _window_indices(window: tuple[float, float] | None, dt: float, n: int) -> tuple[int, int]:
     """Sample range ``[lo, hi)`` of ``window[0] <= t < window[1]`` on the grid t = i dt."""
     if window is None:
@@ -276,7 +310,7 @@ def propagate(
             resp = model.simulate(theta[sl], grid, HISTORY_OUTPUTS)
             hist = np.stack([resp[name] for name in HISTORY_OUTPUTS])
         permanent[sl] = resp.scalars["permanent_crush_m"]
-        separation[sl] = separation_crush(hist[4], hist[6])
+        separation[sl] = kept_crush(model, theta[sl], hist[4], hist[5], hist[6])
         _metrics_kernel(
             hist, dt, lo, hi, comp, model.vehicle.v0_mps, np.ascontiguousarray(rates[sl]),
             clip_samples(dt), out[sl],

@@ -122,6 +122,24 @@ class Extension:
         return np.zeros(history.shape[0])
 
     @classmethod
+    def link_set(cls, closure_max: np.ndarray, params: np.ndarray) -> np.ndarray:
+        """Set the m1-m2 link keeps after the crash (m), shape (n_sets,); zero by default.
+
+        The link's elastic spring gives back all its closure; an extension whose
+        link law stands for structure that crushes (a bottoming out's stop) reports the
+        part of the largest closure that structure keeps. Read by
+        :func:`bayescrash.propagation.propagate.kept_crush`
+        (docs/diagnosis.md#predicted-quantities).
+
+        Parameters
+        ----------
+        closure_max : ndarray, shape (n_sets,)
+            Largest closure of the link, ``max(x2 - x1)`` (m).
+        params : ndarray, shape (n_sets, len(parameters))
+        """
+        return np.zeros(np.shape(closure_max)[0])
+
+    @classmethod
     def stiffening(cls, params: np.ndarray, v0: float) -> tuple:
         """Bounds on what the extension adds to the fastest rate (for the step size).
 

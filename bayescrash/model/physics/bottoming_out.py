@@ -7,6 +7,7 @@ docs/physics.md#bottoming_out--a-gap-closes-and-a-stiffer-load-path-engages.
 from __future__ import annotations
 
 import numba
+import numpy as np
 
 from bayescrash.model.physics.base import Extension, ParameterSpec, register
 from bayescrash.model.priors import LogNormal
@@ -49,6 +50,18 @@ class BottomingOut(Extension):
         ),
     )
     link_hook = link_hook
+
+    @classmethod
+    def link_set(cls, closure_max, params):
+        """The stop's structure keeps the closure beyond the gap: ``max(d_max - gap, 0)``.
+
+        The law's stop spring is elastic while the car moves (it pushes the masses
+        apart on unloading, as a stiff structure's elastic unloading does); what it
+        stands for, the engine driven into the firewall or rails crushed on past the
+        gap, keeps its crush. Counted as kept whole: the stop's own elastic return,
+        ``1 + r_b`` times stiffer than k2, is small beside it.
+        """
+        return np.maximum(np.asarray(closure_max, dtype=float) - params[:, 0], 0.0)
 
     @classmethod
     def stiffening(cls, params, v0):
