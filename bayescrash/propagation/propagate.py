@@ -131,7 +131,7 @@ def _metrics_kernel(hist, dt, lo, hi, comp, v0, rates, n_clip, out):  # pragma: 
 
 
 def separation_crush(x1: np.ndarray, front_force: np.ndarray) -> np.ndarray:
-    """The front's crush when the car leaves the barrier: the tested car's permanent crush.
+    """The front's crush when the car leaves the barrier (the front's part of :func:`kept_crush`).
 
     ``x1`` at the first sample after its maximum where the front force no longer pushes
     (``<= 0``), at the last sample when the front still pushes at the end of the grid.
@@ -141,7 +141,8 @@ def separation_crush(x1: np.ndarray, front_force: np.ndarray) -> np.ndarray:
     crush), whatever unloading law a model uses: an elastic lumped spring, which would
     spring back to zero after leaving the barrier, is read where it leaves; the set of
     ``plastic_unloading`` is reached there when the damper carries no force. The
-    diagnosis predicts a recorded car's permanent crush by it; ``permanent_crush_m`` of
+    diagnosis predicts a recorded car's permanent crush by it and the link's set
+    (:func:`kept_crush`); ``permanent_crush_m`` of
     :func:`propagate` is the set of the model's own law, the answer for a design the
     model stands for (docs/diagnosis.md#predicted-quantities).
 

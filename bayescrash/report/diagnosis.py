@@ -350,7 +350,8 @@ def write_report(diagnosis, summary: dict, out_dir: Path) -> dict[str, Path]:
     caption = (
         f"Predictions of the {pred['model']} model; barrier force after "
         f"CFC{pred.get('barrier_force_cfc', 60)}, as load cells are reported; "
-        "permanent_crush_m is the front's crush when the car leaves the barrier, "
+        "permanent_crush_m is the front's crush when the car leaves the barrier plus the "
+        "set the m1-m2 link keeps (a bottoming out's closure beyond its gap), "
         "law_set_m the set of the model's own front law (zero for an elastic one), which "
         "the crush profile is weighed against"
     )
