@@ -259,7 +259,7 @@ def predicted_quantities(fit: CandidateFit, rng: np.random.Generator, n_draws: i
     contact (the Kelvin damper's ``c1 v0`` step; docs/diagnosis.md#predicted-quantities).
     The permanent crush is the front's crush when the car leaves the barrier plus the
     set the link keeps (:func:`~bayescrash.propagation.propagate.kept_crush`: a
-    bottoming out's closure beyond its gap); ``law_set_m``, the
+    bottoming out's closure beyond its gap: ``link_set_m``); ``law_set_m``, the
     set the model's own front law keeps (zero for an elastic front), is what the
     static-crush evidence is compared with. ``at_sensor`` adds, per fitted channel of a
     mass, the pulse metrics at that sensor with the discrepancy the recording showed
@@ -287,10 +287,12 @@ def predicted_quantities(fit: CandidateFit, rng: np.random.Generator, n_draws: i
     first = np.minimum(np.searchsorted(times, bf["contact_s"], side="right"), times.size - 1)
     at_contact = bf["raw"][rows, first]
     crush = kept_crush(lik.model, sub, resp["x1"], resp["x2"], bf["raw"])
+    link_set = lik.model.link_set(sub, np.max(resp["x2"] - resp["x1"], axis=1))
     rebound = v_cg.min(axis=1)
     spreads = {
         "permanent_crush_m": stats(crush),
         "law_set_m": stats(resp["permanent_crush_m"]),
+        "link_set_m": stats(link_set),
         "barrier_force_peak_N": stats(peak),
         "barrier_force_peak_time_s": stats(peak_t),
         "barrier_impulse_Ns": stats(impulse),

@@ -351,7 +351,7 @@ def write_report(diagnosis, summary: dict, out_dir: Path) -> dict[str, Path]:
         f"Predictions of the {pred['model']} model; barrier force after "
         f"CFC{pred.get('barrier_force_cfc', 60)}, as load cells are reported; "
         "permanent_crush_m is the front's crush when the car leaves the barrier plus the "
-        "set the m1-m2 link keeps (a bottoming out's closure beyond its gap), "
+        "set the m1-m2 link keeps (link_set_m: a bottoming out's closure beyond its gap), "
         "law_set_m the set of the model's own front law (zero for an elastic one), which "
         "the crush profile is weighed against"
     )

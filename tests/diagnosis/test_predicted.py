@@ -64,3 +64,27 @@ def test_impulse_is_the_momentum_the_barrier_takes():
     step = pred["spreads"]["barrier_force_at_contact_N"]["mean"]
     assert step == pytest.approx(2e4 * veh.v0_mps, rel=0.02)
     assert 0.0 < pred["barrier_force_peak_time_s"] < 0.2
+
+
+def test_a_bottoming_out_adds_its_closure_beyond_the_gap_to_the_permanent_crush():
+    """Reference by a loop over the trajectory: the front where its force first stops
+    pushing after its largest crush, plus the link's largest closure beyond the gap."""
+    from bayescrash.signal.grid import TimeGrid
+
+    exts = ("bottoming_out", "contact_separation")
+    lik = likelihood(exts)
+    values = {"k1": 9e5, "k2": 6e5, "c1": 2e4, "c2": 1e4, "gap_m": 0.04, "bottoming_ratio": 4.0}
+    theta = theta_for(lik, values)
+    fit = SimpleNamespace(likelihood=lik, theta_draws=theta, label="+".join(exts), extensions=exts)
+    pred = predicted_quantities(fit, np.random.default_rng(0))
+    grid = TimeGrid(-BARRIER_LEAD_S, lik.dt, round((0.3 + BARRIER_LEAD_S) / lik.dt) + 1)
+    res = lik.model.simulate(theta[:, : lik.n_model], grid, ("x1", "x2", "barrier_force"))
+    x1, x2, force = res["x1"][0], res["x2"][0], res["barrier_force"][0]
+    i = int(np.argmax(x1))
+    front = next((x1[k] for k in range(i, x1.size) if force[k] <= 0.0), x1[-1])
+    link = max(max(x2 - x1) - 0.04, 0.0)
+    assert link > 0.02  # the gap closes: the link's set is not empty
+    spreads = pred["spreads"]
+    assert spreads["link_set_m"]["mean"] == pytest.approx(link, rel=1e-9)
+    assert pred["permanent_crush_m"] == pytest.approx(front + link, rel=1e-9)
+    assert pred["model_form"]["permanent_crush_m"]["key"].endswith("/bottoming_out")
