@@ -10,8 +10,8 @@ dynamic crush, permanent crush, rebound velocity, OLC and peak compartment
 deceleration (definitions: docs/truth_simulator.md). Target (issue 11): 80-97%.
 
 Each quantity is scored twice: from the model alone (``propagate``; its permanent crush
-is the compartment's crush when the car leaves the barrier, ``separation_crush_m``, as
-the diagnosis predicts it), and at the recorded
+is the front's crush when the car leaves the barrier plus the link's set,
+``separation_crush_m``, as the diagnosis predicts it), and at the recorded
 sensor with the model discrepancy the recording showed
 (``bayescrash.propagation.sensor``: model plus conditioned ``gp`` discrepancy, the
 Kennedy-O'Hagan prediction of the real process, advanced by a draw of the measurement
