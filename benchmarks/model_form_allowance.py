@@ -20,8 +20,9 @@ to OUT (JSON lines; a rerun skips the recordings already there).
 Patterson and Candes 2019) of those intervals, per channel configuration (and, for a
 quantity of ``model_form.STRATA``, per stratum of the named mechanisms), written to
 ``bayescrash/resources/model_form.json``; entries the rows do not refit are kept. Run
-it on the development set only (``python -m truthsim.make_sets --set calibration
---seed 77``).
+it on the development sets only (``python -m truthsim.make_sets --set calibration
+--seed 77`` and ``--seed 78``; the bundled table: both seeds with the compartment
+channel, seed 77 with both accelerometers).
 
 ``score``: coverage of the reported intervals, and of the same intervals widened by
 the bundled corrections, on another set (the report set ``data/truth/calibration``),
