@@ -101,3 +101,40 @@ def test_diagnose_tries_and_names_the_new_mechanism_among_all(preload):
     d = d.to_json()
     assert preload in {c["mechanism"] for c in d["candidates"]}
     assert d["verdict"] == preload
+
+
+@numba.njit
+def _softer_link_hook(fs, fd, x, v, h, ho, p, po, commit):  # pragma: no cover - jit
+    return fs * (1.0 - p[po]), fd
+
+
+class CrushableLink(Extension):
+    """A link whose structure keeps a fraction of its largest closure (a test mechanism)."""
+
+    name = "test_crushable_link"
+    meaning = "the m1-m2 link is softer and keeps part of its largest closure"
+    phase = "peak"
+    parameters = (ParameterSpec("kept_fraction", "1", 0.0, 0.9, LogNormal(0.2, 0.5), "kept", 0.0),)
+    link_hook = _softer_link_hook
+
+    @classmethod
+    def link_set(cls, closure_max, params):
+        return params[:, 0] * closure_max
+
+
+def test_a_set_declared_from_outside_is_counted_in_the_kept_crush():
+    from bayescrash.propagation.propagate import kept_crush, separation_crush
+    from bayescrash.signal.grid import TimeGrid
+
+    register(CrushableLink)
+    try:
+        model = CrashModel(Vehicle(400.0, 1200.0, 15.6), [CrushableLink.name, "contact_separation"])
+        theta = np.r_[BASE, 0.3][None, :]
+        res = model.simulate(theta, TimeGrid(0.0, 1e-4, 3000), ("x1", "x2", "barrier_force"))
+        closure = float(np.max(res["x2"] - res["x1"]))
+        front = separation_crush(res["x1"], res["barrier_force"])[0]
+        got = kept_crush(model, theta, res["x1"], res["x2"], res["barrier_force"])[0]
+        assert closure > 0.05
+        assert got == pytest.approx(front + 0.3 * closure, rel=1e-12)
+    finally:
+        unregister(CrushableLink.name)
