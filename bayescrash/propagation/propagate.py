@@ -196,11 +196,11 @@ def kept_crush(
     -------
     ndarray, shape (n_sets,)
     """
+    x1 = np.atleast_2d(np.asarray(x1, dtype=float))
     x2 = np.atleast_2d(np.asarray(x2, dtype=float))
-    front = separation_crush(x1, front_force)
-    if x2.shape != np.atleast_2d(x1).shape:
-        raise InvalidParameterError(f"x2 {x2.shape} must have the shape of x1 {np.shape(x1)}")
-    return front + model.link_set(theta, np.max(x2 - np.atleast_2d(x1), axis=1))
+    if x2.shape != x1.shape:
+        raise InvalidParameterError(f"x2 {x2.shape} must have the shape of x1 {x1.shape}")
+    return separation_crush(x1, front_force) + model.link_set(theta, np.max(x2 - x1, axis=1))
 
 
 def _window_indices(window: tuple[float, float] | None, dt: float, n: int) -> tuple[int, int]:
