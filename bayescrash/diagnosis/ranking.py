@@ -27,6 +27,15 @@ from bayescrash.model.physics import mechanism_of as registry_mechanism
 #: Default decision rule: the least Laplace log Bayes factor over the parent model that
 #: names a mechanism (fixed on the development sets; see docs/diagnosis.md#the-decision-rule).
 DEFAULT_MIN_LOG_BF = 2.0
+#: How often a pair's second name was in the car, on the development sets: rows
+#: ``(lowest log BF, highest, pairs named, second name in the car)`` of the best pair's
+#: log Bayes factor over the best single (docs/diagnosis.md#how-far-a-second-name-goes;
+#: truthsim seed 77 with both accelerometers and with the primary one, and
+#: data/concealed-dev; benchmarks/decision_rule.py, 2026-12-24).
+SECOND_NAME_RECORD: tuple[tuple[float, float, int, int], ...] = (
+    (2.0, 16.0, 36, 5),
+    (16.0, float("inf"), 7, 3),
+)
 #: Leading candidates sampled by MCMC and scored by PSIS-LOO (reported beside the evidence).
 DEFAULT_N_SCORED = 1
 #: Least gain of log posterior (nats) at which a parent's mode, refitted from a richer
@@ -52,6 +61,14 @@ class DecisionRule:
     def posterior_probability(self) -> float:
         """Posterior probability of the richer model at the bar, under even prior odds."""
         return float(1.0 / (1.0 + np.exp(-self.min_log_bf)))
+
+
+def second_name_record(log_bf: float) -> tuple[float, float, int, int] | None:
+    """The row of :data:`SECOND_NAME_RECORD` that holds a pair's log Bayes factor ``log_bf``."""
+    for row in SECOND_NAME_RECORD:
+        if row[0] < log_bf <= row[1]:
+            return row
+    return None
 
 
 def log_bayes_factor(fit: CandidateFit, parent: CandidateFit) -> float:

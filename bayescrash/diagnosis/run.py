@@ -22,11 +22,13 @@ from bayescrash.diagnosis.fitting import (
     sample_and_score,
 )
 from bayescrash.diagnosis.ranking import (
+    SECOND_NAME_RECORD,
     DecisionRule,
     Ranking,
     log_bayes_factor,
     loglik_breakdown,
     rank_mechanisms,
+    second_name_record,
 )
 from bayescrash.diagnosis.scan import PHASE_NAMES, MismatchWindow, locate_mismatch
 from bayescrash.inference.assembly import load_for_channels
@@ -169,6 +171,10 @@ class Diagnosis:
                 "criterion": "laplace_log_bayes_factor",
                 "min_log_bf": self.rule.min_log_bf,
                 "posterior_probability_at_bar": self.rule.posterior_probability(),
+                "second_name_record": [
+                    {"log_bf_above": lo, "log_bf_to": hi, "pairs_named": n, "second_in_car": k}
+                    for lo, hi, n, k in SECOND_NAME_RECORD
+                ],
             },
             "localisation": {"false_alarm": LOCALISATION_FALSE_ALARM, "threshold": self.threshold},
             "explanation": explain(self),
@@ -615,8 +621,35 @@ def explain(d: Diagnosis) -> str:
                 {r["extension"]: r["delta_log_evidence"] for r in d.ranking.candidate_table()},
             ),
             *front_force_caveat(d.predicted),
+            *second_name_caveat(d.ranking),
         ]
     )
+
+
+def second_name_caveat(ranking: Ranking) -> list[str]:
+    """How far the second name of a named pair goes, from the development sets' record.
+
+    The verdict (the pair's stronger member) is the claim the decision rule was fixed
+    for; the second name comes from the best of some thirty pairs, and on the
+    development sets it was mostly a second flexible form fitting what the lumped
+    model cannot represent (:data:`~bayescrash.diagnosis.ranking.SECOND_NAME_RECORD`).
+    """
+    if len(ranking.mechanisms) < 2:
+        return []
+    step = ranking.comparisons[-1]
+    row = second_name_record(step["delta_log_evidence"])
+    if row is None:
+        return []
+    lo, hi, n, k = row
+    span = f"above {lo:g}" if hi == float("inf") else f"of {lo:g}-{hi:g}"
+    return [
+        f"The second name, {mechanism_label(ranking.mechanisms[1]).replace('_', ' ')}, "
+        "is the weaker claim: "
+        f"the pair's log Bayes factor over the best single is "
+        f"{step['delta_log_evidence']:.1f}, and on the development sets a second name at "
+        f"a log Bayes factor {span} was in the car for {k} of {n} pairs named "
+        "(docs/diagnosis.md#how-far-a-second-name-goes)."
+    ]
 
 
 #: Largest CFC60 peak deceleration (m/s^2) of the model's front mass read as a car's:
