@@ -31,7 +31,8 @@ DEFAULT_MIN_LOG_BF = 2.0
 #: ``(lowest log BF, highest, pairs named, second name in the car)`` of the best pair's
 #: log Bayes factor over the best single (docs/diagnosis.md#how-far-a-second-name-goes;
 #: truthsim seed 77 with both accelerometers and with the primary one, and
-#: data/concealed-dev; benchmarks/decision_rule.py, 2026-12-24).
+#: data/concealed-dev; benchmarks/decision_rule.py, 2026-12-24, read by
+#: benchmarks/second_names.py into benchmarks/results/decision/second_names.json).
 SECOND_NAME_RECORD: tuple[tuple[float, float, int, int], ...] = (
     (2.0, 16.0, 36, 5),
     (16.0, float("inf"), 7, 3),

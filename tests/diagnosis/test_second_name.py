@@ -52,3 +52,23 @@ def test_a_strong_pair_gets_the_upper_row():
 def test_one_mechanism_has_no_second_name():
     assert second_name_caveat(_ranking(["plastic_unloading"], 0.0)) == []
     assert second_name_caveat(_ranking([], 0.0)) == []
+
+
+def test_the_record_is_what_the_stored_development_runs_give():
+    """SECOND_NAME_RECORD against the rows benchmarks/second_names.py stored (three
+    decision_rule.py runs on development sets): recounted here from each car's truth,
+    best pair and log Bayes factor, so a change of either shows."""
+    import json
+
+    from bayescrash.resources import repo_root
+
+    path = repo_root() / "benchmarks" / "results" / "decision" / "second_names.json"
+    if not path.exists():
+        pytest.skip("benchmark results are not installed with the package")
+    stored = json.loads(path.read_text())
+    rows = [r for run in stored["runs"] for r in run["rows"]]
+    assert len(stored["runs"]) == 3 and len(rows) == 44 + 44 + 24
+    for lo, hi, n, k in SECOND_NAME_RECORD:
+        sel = [r for r in rows if r["pair_log_bf"] is not None and lo < r["pair_log_bf"] <= hi]
+        assert len(sel) == n
+        assert sum(r["pair"][1] in r["truth"] for r in sel) == k
