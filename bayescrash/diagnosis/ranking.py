@@ -34,8 +34,8 @@ DEFAULT_MIN_LOG_BF = 2.0
 #: data/concealed-dev; benchmarks/decision_rule.py, 2026-12-24, read by
 #: benchmarks/second_names.py into benchmarks/results/decision/second_names.json).
 SECOND_NAME_RECORD: tuple[tuple[float, float, int, int], ...] = (
-    (2.0, 16.0, 36, 5),
-    (16.0, float("inf"), 7, 3),
+    (2.0, 16.0, 35, 5),
+    (16.0, float("inf"), 6, 3),
 )
 #: Leading candidates sampled by MCMC and scored by PSIS-LOO (reported beside the evidence).
 DEFAULT_N_SCORED = 1

@@ -16,8 +16,8 @@ def test_the_record_covers_every_pair_the_rule_can_name():
         assert hi == lo
     assert SECOND_NAME_RECORD[-1][1] == float("inf")
     assert all(0 <= k <= n for _, _, n, k in SECOND_NAME_RECORD)
-    # the 43 pairs of the three development runs, 8 second names right
-    assert sum(r[2] for r in SECOND_NAME_RECORD) == 43
+    # the 41 pairs of the three development runs, 8 second names right
+    assert sum(r[2] for r in SECOND_NAME_RECORD) == 41
     assert sum(r[3] for r in SECOND_NAME_RECORD) == 8
 
 
