@@ -103,6 +103,7 @@ class Ranking:
     final: CandidateFit
     mechanisms: list[str]
     comparisons: list[dict] = field(default_factory=list)
+    pairs: list[dict] = field(default_factory=list)
 
     def candidate_table(self) -> list[dict]:
         """One row per first-step candidate, best evidence first (LOO when it was sampled)."""
@@ -196,12 +197,12 @@ def select_mechanisms(
     comparisons = [_comparison(1, screened[order[0]], base, rule)]
     if not comparisons[0]["accepted"]:
         return Ranking(base, screened, "none", base, [], comparisons)
-    final, mechanisms = screened[order[0]], [order[0]]
+    final, mechanisms, pair_rows = screened[order[0]], [order[0]], []
     if pairs:
-        final, mechanisms = _pair_step(
+        final, mechanisms, pair_rows = _pair_step(
             make_fit, order, screened, rule, comparisons, progress, mechanism_of
         )
-    return Ranking(base, screened, mechanisms[0], final, mechanisms, comparisons)
+    return Ranking(base, screened, mechanisms[0], final, mechanisms, comparisons, pair_rows)
 
 
 def rank_mechanisms(
@@ -274,6 +275,8 @@ def _pair_step(make_fit, order, screened, rule, comparisons, progress, mechanism
         The accepted pair, else the best single.
     mechanisms : list of str
         Its extensions, the stronger single first (that is the verdict).
+    rows : list of dict
+        Every pair fitted, best evidence first (:func:`pair_rows`).
     """
     winner = screened[order[0]]
     # combinations of ``order`` keep its order: the stronger single comes first
@@ -281,7 +284,7 @@ def _pair_step(make_fit, order, screened, rule, comparisons, progress, mechanism
         (a, b) for a, b in itertools.combinations(order, 2) if mechanism_of(a) != mechanism_of(b)
     ]
     if not pairs:
-        return winner, list(winner.extensions)
+        return winner, list(winner.extensions), []
     progress(f"second step: fitting {len(pairs)} pairs of mechanisms")
     done = fit_all(
         make_fit,
@@ -294,9 +297,48 @@ def _pair_step(make_fit, order, screened, rule, comparisons, progress, mechanism
     fits.update({(order[0], second): f for second, f in with_winner.items()})
     top = max(fits, key=lambda k: fits[k].log_evidence)
     comparisons.append(_comparison(2, fits[top], winner, rule))
+    rows = pair_rows(fits, winner, mechanism_of)
     if comparisons[-1]["accepted"]:
-        return fits[top], list(top)
-    return winner, list(winner.extensions)
+        return fits[top], list(top), rows
+    return winner, list(winner.extensions), rows
+
+
+def pair_rows(
+    fits: dict[tuple[str, str], CandidateFit],
+    single: CandidateFit,
+    mechanism_of: Callable[[str], str] = registry_mechanism,
+) -> list[dict]:
+    """One row per pair fitted at the second step, best evidence first.
+
+    The alternatives an engineer weighs beside the verdict: each pair's Laplace log
+    Bayes factor over the best single (the second step's bar applies to the first
+    row only) and its log-likelihood gain at the mode.
+
+    Parameters
+    ----------
+    fits : dict of (str, str) to CandidateFit
+        The pairs' fits, keyed by their extensions (the stronger single first).
+    single : CandidateFit
+        The best single, the pairs' reference.
+    mechanism_of : callable
+        The catalogue mechanism of an extension.
+
+    Returns
+    -------
+    list of dict
+        ``extensions``, ``mechanisms`` (both length 2), ``delta_log_evidence`` and
+        ``delta_loglik_map`` over ``single``.
+    """
+    rows = [
+        {
+            "extensions": list(key),
+            "mechanisms": [mechanism_of(e) for e in key],
+            "delta_log_evidence": log_bayes_factor(fit, single),
+            "delta_loglik_map": fit.loglik_map - single.loglik_map,
+        }
+        for key, fit in fits.items()
+    ]
+    return sorted(rows, key=lambda r: -r["delta_log_evidence"])
 
 
 def _settle_parent(make_fit, parent, fits, rule, progress, max_refits=2):

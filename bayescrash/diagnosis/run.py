@@ -163,6 +163,7 @@ class Diagnosis:
             "ess_bulk_min": sampling.get("ess_bulk_min"),
             "candidates": _candidates(self.ranking),
             "selection_steps": self.ranking.comparisons,
+            "pairs": self.ranking.pairs,
             "predicted": self.predicted,
             "evidence": base.likelihood.evidence_kinds(),
             "checks": self.checks,

@@ -18,6 +18,8 @@ from bayescrash.report.calibration import RATING_KEYS
 from bayescrash.report.html import Document, setup_warning, write_document
 from bayescrash.signal.kinematics import integrate_displacement, integrate_velocity
 
+#: Pairs of the second step listed in the report (diagnosis.json holds all of them).
+PAIRS_SHOWN = 5
 #: Colours of the linear (paper) model and the diagnosed model.
 _COLORS = {"baseline": "tab:blue", "extended": "tab:red"}
 
@@ -325,6 +327,20 @@ def write_report(diagnosis, summary: dict, out_dir: Path) -> dict[str, Path]:
         "Which evidence decided: log-likelihood gain at the modes by channel, velocity and "
         "static crush (sequential terms: a velocity gain is given its channel's acceleration)",
     )
+    if summary.get("pairs"):
+        shown = summary["pairs"][:PAIRS_SHOWN]
+        doc.table(
+            ["pair (stronger single first)", "log Bayes factor over the best single",
+             "loglik gain at mode"],
+            [
+                [" + ".join(mechanism_label(e) for e in row["extensions"]),
+                 row["delta_log_evidence"], row["delta_loglik_map"]]
+                for row in shown
+            ],
+            f"The second step's alternatives: the {len(shown)} best of {len(summary['pairs'])} "
+            f"pairs fitted (a pair is named only when the first row clears the bar "
+            f"{summary['decision_rule']['min_log_bf']:g}; all in diagnosis.json `pairs`)",
+        )  # fmt: skip
     ppc = summary["checks"].get("predictive_checks", {})
     doc.table(
         ["model", "quantity", "recorded", "replicates q05", "median", "q95", "p-value"],

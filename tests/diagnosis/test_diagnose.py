@@ -192,6 +192,22 @@ def test_report_lists_the_fit_notes(separation_diagnosis, tmp_path):
     assert "Fit note, linear (paper): mode refitted from contact_separation's" in md
 
 
+def test_json_and_report_list_the_pairs_weighed(separation_diagnosis, tmp_path):
+    from bayescrash.report.diagnosis import write_report
+
+    summary = to_jsonable(separation_diagnosis.to_json())
+    # two candidates of two mechanisms: one pair, the second step's comparison
+    (row,) = summary["pairs"]
+    assert row["extensions"] == ["contact_separation", "time_offset"]
+    step = summary["selection_steps"][1]
+    assert step["model"] == "contact_separation+time_offset"
+    assert row["delta_log_evidence"] == pytest.approx(step["delta_log_evidence"])
+    write_report(separation_diagnosis, summary, tmp_path)
+    md = (tmp_path / "report.md").read_text()
+    assert "the 1 best of 1 pairs fitted" in md
+    assert "| contact_separation + time_offset |" in md
+
+
 def test_json_and_report_list_the_final_models_modes(separation_diagnosis, tmp_path):
     from bayescrash.diagnosis.modes import LaplaceEvidence, PosteriorMode
     from bayescrash.report.diagnosis import write_report

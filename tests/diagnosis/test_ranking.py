@@ -83,6 +83,29 @@ def test_largest_bayes_factor_wins_and_a_second_must_clear_the_bar_too(sampled):
     assert [row["extension"] for row in rows] == ["a", "b", "c"]
 
 
+def test_every_pair_is_listed_against_the_best_single_best_first(sampled):
+    table = {(): 0.0, ("a",): 10.0, ("b",): 4.0, ("c",): -3.0,
+             ("a", "b"): 11.0, ("a", "c"): 20.0, ("b", "c"): 5.0}  # fmt: skip
+    r = rank_mechanisms(_make_fit(table), ["a", "b", "c"], np.random.default_rng(0),
+                        DecisionRule(min_log_bf=3.0), mechanism_of=_own_name)  # fmt: skip
+    assert [row["extensions"] for row in r.pairs] == [["a", "c"], ["a", "b"], ["b", "c"]]
+    # over the best single (a, log evidence 10), not over the linear model
+    assert [row["delta_log_evidence"] for row in r.pairs] == [10.0, 1.0, -5.0]
+    assert r.pairs[0]["delta_log_evidence"] == r.comparisons[1]["delta_log_evidence"]
+    assert r.pairs[1]["mechanisms"] == ["a", "b"]
+
+
+def test_no_pairs_are_listed_without_a_first_step_verdict_or_with_the_pair_step_off(sampled):
+    table = {(): 0.0, ("a",): 10.0, ("b",): 4.0, ("a", "b"): 12.0}
+    off = rank_mechanisms(_make_fit(table), ["a", "b"], np.random.default_rng(0),
+                          DecisionRule(min_log_bf=3.0), pairs=False,
+                          mechanism_of=_own_name)  # fmt: skip
+    weak = {(): 0.0, ("a",): 1.0, ("b",): 0.5, ("a", "b"): 12.0}
+    none = rank_mechanisms(_make_fit(weak), ["a", "b"], np.random.default_rng(0),
+                           DecisionRule(min_log_bf=3.0), mechanism_of=_own_name)  # fmt: skip
+    assert off.pairs == [] and none.pairs == [] and none.verdict == "none"
+
+
 def test_a_second_mechanism_under_the_bar_is_refused(sampled):
     table = {(): 0.0, ("a",): 10.0, ("b",): 4.0, ("a", "b"): 12.9}
     r = rank_mechanisms(_make_fit(table), ["a", "b"], np.random.default_rng(0),
