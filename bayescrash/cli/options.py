@@ -96,7 +96,8 @@ SEED_MAX = 2**32 - 1
 
 
 def add_evidence_options(parser: argparse.ArgumentParser) -> None:
-    """``--noise``, ``--no-velocity``, ``--no-static-crush``: what the likelihood uses."""
+    """``--noise``, ``--no-velocity``, ``--no-static-crush``, ``--no-front-bound``: what the
+    likelihood uses."""
     from bayescrash.inference.likelihood import LikelihoodConfig
     from bayescrash.inference.noise import get_noise_model, noise_model_names
 
@@ -120,6 +121,14 @@ def add_evidence_options(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="leave out the recording's static crush profile (DPD), e.g. to predict it",
     )
+    parser.add_argument(
+        "--no-front-bound",
+        action="store_true",
+        help="leave out the bound on the model front mass's CFC60 peak deceleration "
+        "from 10 ms after contact (150 g, then a half-normal of 25 g: what an engine "
+        "channel reaches; prior knowledge, not data; "
+        "docs/calibration.md#likelihood-honest-spreads, item 7)",
+    )
 
 
 def likelihood_config(args: argparse.Namespace, cfc="60"):
@@ -131,6 +140,7 @@ def likelihood_config(args: argparse.Namespace, cfc="60"):
         noise=args.noise,
         velocity=False if args.no_velocity else None,
         static_crush=not args.no_static_crush,
+        front_decel_bound=not args.no_front_bound,
     )
 
 

@@ -166,6 +166,7 @@ class Diagnosis:
             "pairs": self.ranking.pairs,
             "predicted": self.predicted,
             "evidence": base.likelihood.evidence_kinds(),
+            "front_decel_bound": base.likelihood.front_bound(),
             "checks": self.checks,
             "windows_residual_rms": self.window_rms,
             "decision_rule": {
@@ -667,9 +668,12 @@ def front_force_caveat(predicted: dict) -> list[str]:
 
     With only the compartment recorded, the lumped front mass's force is seen through
     the link alone, so a posterior mode can put a barrier force behind the pulse that no
-    structure gives (on v10146 resampled to 12.5 kHz: a soft front whose damper engages
-    at the impact speed, 1.75 MN; docs/reliability.md#a-full-test-download). The check
-    reads ``predicted["front_mass_peak_decel_mps2"]`` (posterior median, CFC60).
+    structure gives (on v10146 resampled to 12.5 kHz, before the likelihood's
+    front-deceleration bound: a soft front whose damper engages at the impact speed,
+    1.75 MN; docs/reliability.md#a-full-test-download). The bound makes such a mode
+    costly, not impossible (and ``--no-front-bound`` removes it), so the caution stays.
+    The check reads ``predicted["front_mass_peak_decel_mps2"]`` (posterior median,
+    CFC60).
     """
     peak = predicted.get("front_mass_peak_decel_mps2")
     if peak is None or not peak > FRONT_DECEL_CAUTION_MPS2:

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bayescrash.errors import ConvergenceWarning
+from bayescrash.inference.likelihood import FRONT_DECEL_GROUP
 from bayescrash.inference.summary import SCHEMA_STATS, describe
 
 with warnings.catch_warnings():
@@ -247,6 +248,8 @@ def to_inference_data(
             dims[vel.name] = dims[f"{vel.name}_model"] = [f"time_{vel.name}"]
             coords[f"time_{vel.name}"] = vel.times
             observed[vel.name] = vel.data
+    # the front-deceleration bound is prior knowledge, not data: not a likelihood term
+    pointwise.pop(FRONT_DECEL_GROUP, None)
     if likelihood.crush_observed_m is not None:
         dims["static_crush"] = ["crush_obs"]
         observed["static_crush"] = np.array([likelihood.crush_observed_m])

@@ -34,6 +34,22 @@ STATIC_CRUSH_SD_M = 0.010
 #: Smallest model-form allowance of the static-crush term, as a fraction of the mean
 #: crush (used when the profile has one point or no spread).
 MIN_CRUSH_ALLOWANCE = 0.05
+#: Bound on the CFC60 peak deceleration of the model's front mass (m/s^2): 150 g, the
+#: largest engine-channel peak of the truth simulator's cars (31-156 g; NHTSA v10146's
+#: engine 107 g). Beyond it the log density falls as a half-normal of scale
+#: :data:`FRONT_DECEL_SCALE_MPS2` (docs/calibration.md#likelihood-honest-spreads, item 7).
+FRONT_DECEL_BOUND_MPS2 = 150.0 * 9.80665
+#: Scale of the half-normal beyond :data:`FRONT_DECEL_BOUND_MPS2` (m/s^2): 25 g.
+FRONT_DECEL_SCALE_MPS2 = 25.0 * 9.80665
+#: Step of the samples on which the front mass's peak deceleration is read (s).
+FRONT_DECEL_STEP_S = 0.001
+#: The bound reads the front mass from this long after first contact (s): the paper's
+#: Kelvin front starts with a ``c1 v0`` step that CFC60 spreads over the first
+#: milliseconds (its seed designs: 207-376 g at contact, 5-38 g from 10 ms on), a
+#: transient of the model family, not a stop the recording cannot see.
+FRONT_DECEL_AFTER_CONTACT_S = 0.010
+#: Group name of the bound's term among the pointwise terms.
+FRONT_DECEL_GROUP = "front_decel_bound"
 
 
 #: Prepared channels by observation (weakly: they go with it), then settings and grid.
@@ -72,6 +88,13 @@ class LikelihoodConfig:
     sigma_prior_fraction : float
         Median of each channel's ``sigma`` prior as a fraction of the RMS of the
         filtered data in the window (log-normal, log-sd 1).
+    front_decel_bound : bool
+        Bound the CFC60 peak deceleration of the model's front mass from
+        :data:`FRONT_DECEL_AFTER_CONTACT_S` after first contact on (prior knowledge of
+        what a car's front does, not data: :data:`FRONT_DECEL_BOUND_MPS2`). Without it
+        a front element that carries no force over a long soft depth can stop the
+        front mass at several hundred g when no channel records it, a mode the
+        accelerations of the compartment alone do not rule out.
     """
 
     cfc: str | float | None = 60
@@ -82,6 +105,7 @@ class LikelihoodConfig:
     static_crush: bool = True
     static_crush_sd_m: float = STATIC_CRUSH_SD_M
     sigma_prior_fraction: float = 0.2
+    front_decel_bound: bool = True
 
     def __post_init__(self) -> None:
         get_noise_model(self.noise)  # raises for an unknown name
@@ -213,6 +237,10 @@ class CrashLikelihood:
         self.sim_grid = self._sim_grid()
         self.channels = tuple(self._prepared(o) for o in self.observations)
         self.outputs = tuple(dict.fromkeys(o.output for o in self.observations))
+        self.front_operator = None
+        if self.config.front_decel_bound:
+            self.front_operator = self._front_operator()
+            self.outputs = tuple(dict.fromkeys((*self.outputs, "a1")))
         self.crush_sd_m = self.config.static_crush_sd_m
         self.crush_observed_m = self._crush_target(static_crush_mm)
 
@@ -228,6 +256,23 @@ class CrashLikelihood:
         n0 = int(np.floor((start - ref) / self.dt + 1e-9))
         n1 = int(np.ceil((end - ref) / self.dt - 1e-9))
         return TimeGrid(ref + n0 * self.dt, self.dt, n1 - n0 + 1)
+
+    def _front_operator(self) -> tuple[np.ndarray, np.ndarray]:
+        """Model ``a1`` on the simulated grid to its CFC-filtered samples every
+        :data:`FRONT_DECEL_STEP_S` from first contact's earliest (t = -20 ms) to the end
+        of the fit window: the operator, shape (n_sim, m), and the samples' times,
+        shape (m,); shared like :meth:`_prepared`."""
+        per_obs = _PREPARED.setdefault(self.observations[0], {})
+        key = ("front", self.config.cfc, self.sim_grid)
+        if key not in per_obs:
+            g = self.sim_grid
+            end = max(o.window[1] for o in self.observations)
+            times = np.arange(max(g.t0_s, -0.02), end + 1e-12, FRONT_DECEL_STEP_S)
+            cols = np.rint((times - g.t0_s) / g.dt_s).astype(np.int64)
+            cols = np.unique(np.clip(cols, 0, g.n_samples - 1))
+            op = filter_operator(g.n_samples, g.dt_s, [self.config.cfc], cols)
+            per_obs[key] = (op, g.t0_s + g.dt_s * cols)
+        return per_obs[key]
 
     def _prepared(self, obs: Observation) -> ChannelData:
         """:meth:`_prepare`, shared by every likelihood of the same observation, settings
@@ -414,7 +459,13 @@ class CrashLikelihood:
             preds[ch.obs.name] = acc @ ch.operator
             if ch.velocity is not None:
                 preds[ch.velocity.name] = acc @ ch.velocity.operator
-        return preds, dict(resp.scalars)
+        scalars = dict(resp.scalars)
+        if self.front_operator is not None:
+            op, times = self.front_operator
+            start = self.model.contact_times(theta_model) + FRONT_DECEL_AFTER_CONTACT_S
+            decel = np.where(times[None, :] >= start[:, None], -(resp["a1"] @ op), 0.0)
+            scalars["front_decel_peak_mps2"] = decel.max(axis=1)
+        return preds, scalars
 
     def pointwise(self, theta: np.ndarray) -> dict[str, np.ndarray]:
         """Pointwise log-likelihood terms.
@@ -444,6 +495,8 @@ class CrashLikelihood:
                 out[ch.velocity.name] = terms[:, ch.data.size :]
         if self.crush_observed_m is not None:
             out["static_crush"] = self._crush_term(scalars, theta.shape[0])
+        if self.front_operator is not None:
+            out[FRONT_DECEL_GROUP] = front_decel_term(scalars["front_decel_peak_mps2"])
         return out, preds, scalars
 
     def residual(self, ch: ChannelData, preds: dict[str, np.ndarray]) -> np.ndarray:
@@ -491,6 +544,23 @@ class CrashLikelihood:
             kinds.append("static_crush")
         return kinds
 
+    def front_bound(self) -> dict | None:
+        """The front-deceleration bound when used (prior knowledge, not evidence), else None.
+
+        ``{"bound_mps2", "scale_mps2", "after_contact_s", "cfc", "group"}``: the log
+        density falls as a half-normal of ``scale_mps2`` beyond ``bound_mps2``
+        (:func:`front_decel_term`), read from ``after_contact_s`` after first contact.
+        """
+        if self.front_operator is None:
+            return None
+        return {
+            "bound_mps2": FRONT_DECEL_BOUND_MPS2,
+            "scale_mps2": FRONT_DECEL_SCALE_MPS2,
+            "after_contact_s": FRONT_DECEL_AFTER_CONTACT_S,
+            "cfc": self.config.cfc,
+            "group": FRONT_DECEL_GROUP,
+        }
+
     def evidence(self) -> list[str]:
         """What the likelihood uses, one line each (for summaries and reports)."""
         lines = []
@@ -502,6 +572,12 @@ class CrashLikelihood:
             lines.append(
                 f"static crush {1000 * self.crush_observed_m:.0f} mm "
                 f"(sd {1000 * self.crush_sd_m:.0f} mm with the model-form allowance)"
+            )
+        if self.front_operator is not None:
+            lines.append(
+                f"front mass peak deceleration bound {FRONT_DECEL_BOUND_MPS2 / 9.80665:.0f} g "
+                f"(CFC{self.config.cfc}; half-normal of {FRONT_DECEL_SCALE_MPS2 / 9.80665:.0f} g "
+                "beyond; prior knowledge, not data)"
             )
         return lines
 
@@ -572,6 +648,22 @@ DEFAULT_RAW_SENSOR_SD = 1.5
 MAX_NOISE_LAG_S = 0.010
 #: Lags whose autocovariance is below this fraction of the variance are dropped.
 NOISE_LAG_TOL = 1e-6
+
+
+def front_decel_term(peak_mps2: np.ndarray) -> np.ndarray:
+    """Log density of the front-deceleration bound, shape (n_sets, 1).
+
+    Zero up to :data:`FRONT_DECEL_BOUND_MPS2`, a half-normal of scale
+    :data:`FRONT_DECEL_SCALE_MPS2` beyond it: ``-0.5 (max(a - a_b, 0) / s)^2``.
+
+    Parameters
+    ----------
+    peak_mps2 : ndarray, shape (n_sets,)
+        CFC60 peak deceleration of the model's front mass (positive, m/s^2).
+    """
+    z = np.maximum(np.asarray(peak_mps2, dtype=float) - FRONT_DECEL_BOUND_MPS2, 0.0)
+    z = z / FRONT_DECEL_SCALE_MPS2
+    return (-0.5 * z * z)[:, None]
 
 
 def _integrated_operator(

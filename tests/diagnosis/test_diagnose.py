@@ -58,6 +58,7 @@ def test_json_schema(separation_diagnosis):
         assert key in d
     # a synthetic recording without a crush profile: acceleration and velocity (gp)
     assert d["evidence"] == ["acceleration", "velocity"]
+    assert d["front_decel_bound"]["bound_mps2"] == pytest.approx(150 * 9.80665)
     # the fitted channel leaves its noise after first contact (t = 0 here), within 10 ms
     assert set(d["departure_s"]) == {"m2"} and 0.0 < d["departure_s"]["m2"] < 0.01
     assert set(d["baseline"]) >= {"rmse_mps2", "elpd_loo"}

@@ -182,3 +182,54 @@ def test_channel_choices():
         parse_channel_spec("95:m3")
     with pytest.raises(InvalidParameterError, match="no channel id"):
         parse_channel_spec(":m1")
+
+
+def test_front_decel_bound_term_is_a_half_normal_beyond_the_bound():
+    from bayescrash.inference import likelihood
+
+    BOUND, SCALE = likelihood.FRONT_DECEL_BOUND_MPS2, likelihood.FRONT_DECEL_SCALE_MPS2
+    front_decel_term = likelihood.front_decel_term
+    np.testing.assert_allclose([BOUND, SCALE], [150 * 9.80665, 25 * 9.80665])
+    peaks = np.array([0.0, 50 * 9.80665, BOUND, BOUND + SCALE, BOUND + 2 * SCALE])
+    np.testing.assert_allclose(front_decel_term(peaks)[:, 0], [0, 0, 0, -0.5, -2.0], atol=1e-12)
+
+
+def test_front_decel_bound_reads_the_unrecorded_front_mass(model):
+    """Compartment channel only: the front mass's CFC60 peak is still read and bounded,
+    from 10 ms after contact on (the Kelvin front's c1 v0 step at contact is left out).
+
+    Reference: the model's a1 filtered by the signal module's own CFC60 and read every
+    1 ms from 10 ms after contact to the end of the window (not the likelihood's
+    operator).
+    """
+    from bayescrash.inference.likelihood import FRONT_DECEL_GROUP, front_decel_term
+
+    g0 = 9.80665
+    rec = synthetic_recording(model, TRUTH, np.random.default_rng(0), masses=("m2",))
+    obs = observations_from_recording(rec)
+    soft = CrashModel(model.vehicle, ["soft_front"])
+    lik = CrashLikelihood(soft, obs, LikelihoodConfig(noise="ar1"))
+    assert "a1" in lik.outputs and lik.front_bound()["group"] == FRONT_DECEL_GROUP
+    assert FRONT_DECEL_GROUP not in lik.evidence_kinds()  # prior knowledge, not data
+    # the paper's front with a damper 3.6 times the seed's strong one (its c1 v0 step
+    # at contact), and a soft front that meets a stiff damper after 300 mm (at 19 ms)
+    stiff = TRUTH * [1, 1, 13, 1]
+    theta = np.array([np.r_[stiff, 0.0, 8.0, 0.6], np.r_[stiff, 0.3, 8.0, 0.6]])
+    terms, _, scalars = lik.evaluate(theta)
+    g = lik.sim_grid
+    a1 = cfc_filter(soft.simulate(theta[:, :5], g, ("a1",))["a1"], g.dt_s, 60)
+    on_ms = np.isclose(np.mod(np.rint(g.times / g.dt_s), round(0.001 / g.dt_s)), 0)
+    keep = on_ms & (g.times >= 0.010 - 1e-9) & (g.times <= obs[0].window[1] + 1e-9)
+    expected = np.max(-a1[:, keep], axis=1)
+    np.testing.assert_allclose(scalars["front_decel_peak_mps2"], expected, rtol=1e-6)
+    assert np.max(-a1[0]) > 300 * g0  # the step at contact, not counted
+    assert expected[0] < 150 * g0 < expected[1]
+    np.testing.assert_allclose(terms[FRONT_DECEL_GROUP], front_decel_term(expected))
+    assert terms[FRONT_DECEL_GROUP][0, 0] == 0.0 and terms[FRONT_DECEL_GROUP][1, 0] < -1.0
+    # switched off: no term, and the front mass is not simulated for it
+    off = CrashLikelihood(soft, obs, LikelihoodConfig(noise="ar1", front_decel_bound=False))
+    assert "a1" not in off.outputs and FRONT_DECEL_GROUP not in off.pointwise(theta)
+    assert off.front_bound() is None
+    np.testing.assert_allclose(
+        lik.loglike(theta) - off.loglike(theta), terms[FRONT_DECEL_GROUP][:, 0], atol=1e-9
+    )
