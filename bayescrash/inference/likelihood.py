@@ -24,6 +24,7 @@ from bayescrash.model.physics.base import ParameterSpec
 from bayescrash.signal import cfc_filter, parse_cfc
 from bayescrash.signal.grid import TimeGrid
 from bayescrash.signal.noise import fit_autoregression
+from bayescrash.units import G0
 
 #: Model time simulated beyond the fit window on each side, so filter end effects
 #: of the model fall outside the window (10 CFC60 time constants are 18 ms).
@@ -38,9 +39,9 @@ MIN_CRUSH_ALLOWANCE = 0.05
 #: largest engine-channel peak of the truth simulator's cars (31-156 g; NHTSA v10146's
 #: engine 107 g). Beyond it the log density falls as a half-normal of scale
 #: :data:`FRONT_DECEL_SCALE_MPS2` (docs/calibration.md#likelihood-honest-spreads, item 7).
-FRONT_DECEL_BOUND_MPS2 = 150.0 * 9.80665
+FRONT_DECEL_BOUND_MPS2 = 150.0 * G0
 #: Scale of the half-normal beyond :data:`FRONT_DECEL_BOUND_MPS2` (m/s^2): 25 g.
-FRONT_DECEL_SCALE_MPS2 = 25.0 * 9.80665
+FRONT_DECEL_SCALE_MPS2 = 25.0 * G0
 #: Step of the samples on which the front mass's peak deceleration is read (s).
 FRONT_DECEL_STEP_S = 0.001
 #: The bound reads the front mass from this long after first contact (s): the paper's
@@ -575,8 +576,8 @@ class CrashLikelihood:
             )
         if self.front_operator is not None:
             lines.append(
-                f"front mass peak deceleration bound {FRONT_DECEL_BOUND_MPS2 / 9.80665:.0f} g "
-                f"(CFC{self.config.cfc}; half-normal of {FRONT_DECEL_SCALE_MPS2 / 9.80665:.0f} g "
+                f"front mass peak deceleration bound {FRONT_DECEL_BOUND_MPS2 / G0:.0f} g "
+                f"(CFC{self.config.cfc}; half-normal of {FRONT_DECEL_SCALE_MPS2 / G0:.0f} g "
                 "beyond; prior knowledge, not data)"
             )
         return lines
