@@ -57,7 +57,8 @@ def plot_predictive(result, name: str, ax=None):
     ax.plot(t_ms, model.mean(axis=0), color="C0", lw=1.2, label="posterior mean model")
     ax.plot(t_ms, ch.data, "k.", ms=3, label="data (filtered, decimated)")
     ax.set(xlabel="time after contact (ms)", ylabel="acceleration (m/s$^2$)", title=ch.obs.label)
-    ax.legend(fontsize=7)
+    # a fixed corner: "best" scans every raw sample (slow, and a warning under load)
+    ax.legend(fontsize=7, loc="lower right")
     return fig
 
 
@@ -82,7 +83,7 @@ def plot_residuals(result, name: str, ax=None):
         ylabel="data - model (m/s$^2$)",
         title=f"residuals, {ch.obs.label}",
     )
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper right")
     return fig
 
 

@@ -39,7 +39,7 @@ def fig_sensor(sensor: dict, out: Path) -> Path:
                 sensor["samples_700_1399_time_s"][1] * 1e3, color="C1", alpha=0.15,
                 label="samples 700-1399")  # fmt: skip
     ax1.set(xlabel="time (ms)", ylabel="acceleration (m/s²)", title="Figure 3: sensor X accel")
-    ax1.legend(fontsize=8)
+    ax1.legend(fontsize=8, loc="lower right")  # "best" would scan every raw sample
     ax2.plot(t, v, color="k")
     ax2.axhline(0, color="0.7", lw=0.8)
     ax2.set(xlabel="time (ms)", ylabel="velocity (m/s)", title="Figure 4: velocity by integration")
@@ -66,7 +66,7 @@ def fig_model(parts: dict, out: Path) -> Path:
     axes[0].set(xlabel="time (ms)", ylabel="velocity (m/s)", title="Figure 6")
     axes[1].set(xlabel="time (ms)", ylabel="acceleration (m/s²)", title="Figure 7",
                 ylim=(min(-800.0, acc.min() * 1.1), 400.0))  # fmt: skip
-    axes[0].legend(fontsize=7)
+    axes[0].legend(fontsize=7, loc="upper right")
     return _save(fig, out / "fig_paper_model.png")
 
 
