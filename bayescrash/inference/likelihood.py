@@ -577,8 +577,9 @@ class CrashLikelihood:
         if self.front_operator is not None:
             lines.append(
                 f"front mass peak deceleration bound {FRONT_DECEL_BOUND_MPS2 / G0:.0f} g "
-                f"(CFC{self.config.cfc}; half-normal of {FRONT_DECEL_SCALE_MPS2 / G0:.0f} g "
-                "beyond; prior knowledge, not data)"
+                f"(CFC{self.config.cfc}, from {1000 * FRONT_DECEL_AFTER_CONTACT_S:.0f} ms after "
+                f"contact; half-normal of {FRONT_DECEL_SCALE_MPS2 / G0:.0f} g beyond; prior "
+                "knowledge, not data)"
             )
         return lines
 
