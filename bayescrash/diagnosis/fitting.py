@@ -350,6 +350,8 @@ def fit_from_parent(
     kept (:func:`~bayescrash.diagnosis.modes.distinct_modes`).
     """
     log_post = LogPosterior(lik, space)
+    free = lik.without_front_bound()
+    free_post = None if free is lik else LogPosterior(free, space)
     ends = []
     for known in parent_modes:
         new = [i for i, n in enumerate(space.names) if n not in known]
@@ -358,7 +360,12 @@ def fit_from_parent(
             theta = np.array([known.get(n, np.nan) for n in space.names])
             for i, opts in zip(new, options, strict=True):
                 theta[i] = opts[min(k, len(opts) - 1)]
-            ends.append(find_mode(log_post, space.to_unconstrained(theta[None, :])[0]))
+            u0 = space.to_unconstrained(theta[None, :])[0]
+            if free_post is not None:
+                # searched without the bound, then polished with it: where the bound is
+                # zero at the mode its term cannot bend the path to it
+                u0 = find_mode(free_post, u0)
+            ends.append(find_mode(log_post, u0))
     modes = distinct_modes(log_post, ends, weigh_mode(log_post, space))
     return CandidateFit.from_modes(extensions, lik, space, modes)
 

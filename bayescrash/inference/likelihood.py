@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import weakref
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.integrate import cumulative_trapezoid
@@ -243,7 +243,15 @@ class CrashLikelihood:
             self.front_operator = self._front_operator()
             self.outputs = tuple(dict.fromkeys((*self.outputs, "a1")))
         self.crush_sd_m = self.config.static_crush_sd_m
+        self.static_crush_mm = static_crush_mm
         self.crush_observed_m = self._crush_target(static_crush_mm)
+
+    def without_front_bound(self) -> CrashLikelihood:
+        """The same likelihood without the front-deceleration bound (``self`` if none)."""
+        if not self.config.front_decel_bound:
+            return self
+        config = replace(self.config, front_decel_bound=False)
+        return CrashLikelihood(self.model, self.observations, config, self.static_crush_mm)
 
     # -- set-up -------------------------------------------------------------------------
     def _sim_grid(self) -> TimeGrid:
