@@ -346,11 +346,14 @@ def fit_from_parent(
     From each, the shared parameters start there and the new ones together at their
     prior medians, then near their neutral values (the parent's fit), and with
     ``quantile_starts`` also at their prior 10% and at their 90% quantiles
-    (:func:`_start_values`). The distinct modes among the searches' end points are
-    kept (:func:`~bayescrash.diagnosis.modes.distinct_modes`).
+    (:func:`_start_values`). With the front-deceleration bound, each start is searched
+    without it and the end polished with it, so that the bound cannot bend a path to a
+    mode it does not touch (docs/reliability.md#mode-search-and-floating-point-round-off).
+    The distinct modes among the searches' end points are kept
+    (:func:`~bayescrash.diagnosis.modes.distinct_modes`).
     """
     log_post = LogPosterior(lik, space)
-    free = lik.without_front_bound()
+    free = lik.with_config(front_decel_bound=False)
     free_post = None if free is lik else LogPosterior(free, space)
     ends = []
     for known in parent_modes:

@@ -246,11 +246,14 @@ class CrashLikelihood:
         self.static_crush_mm = static_crush_mm
         self.crush_observed_m = self._crush_target(static_crush_mm)
 
-    def without_front_bound(self) -> CrashLikelihood:
-        """The same likelihood without the front-deceleration bound (``self`` if none)."""
-        if not self.config.front_decel_bound:
+    def with_config(self, **changes) -> CrashLikelihood:
+        """The same model, observations and static crush under a changed configuration.
+
+        ``changes`` are :class:`LikelihoodConfig` fields; ``self`` when none changes.
+        """
+        config = replace(self.config, **changes)
+        if config == self.config:
             return self
-        config = replace(self.config, front_decel_bound=False)
         return CrashLikelihood(self.model, self.observations, config, self.static_crush_mm)
 
     # -- set-up -------------------------------------------------------------------------

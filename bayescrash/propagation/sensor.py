@@ -10,7 +10,7 @@ recording's). See docs/calibration.md#predictions-at-the-recorded-sensor.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from weakref import WeakKeyDictionary
 
 import numpy as np
@@ -261,10 +261,7 @@ def conditioning_likelihood(likelihood: CrashLikelihood) -> CrashLikelihood:
     if likelihood.step * likelihood.dt <= CONDITION_STEP_S * (1.0 + 1e-9):
         return likelihood
     if likelihood not in _CONDITIONING:  # built once per likelihood, for all its channels
-        config = replace(likelihood.config, decimate_s=CONDITION_STEP_S)
-        _CONDITIONING[likelihood] = CrashLikelihood(
-            likelihood.model, likelihood.observations, config
-        )
+        _CONDITIONING[likelihood] = likelihood.with_config(decimate_s=CONDITION_STEP_S)
     return _CONDITIONING[likelihood]
 
 

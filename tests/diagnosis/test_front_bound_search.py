@@ -38,13 +38,14 @@ def parent_mode(space):
     return theta, known
 
 
-def test_without_front_bound_is_the_same_likelihood_less_the_bound(observations):
+def test_with_config_without_the_bound_is_the_same_likelihood_less_the_bound(observations):
     vehicle, obs = observations
     lik, space = likelihood_and_space(vehicle, obs, ["soft_front"], LikelihoodConfig(noise="ar1"))
-    free = lik.without_front_bound()
+    free = lik.with_config(front_decel_bound=False)
     assert free is not lik and free.front_bound() is None
     assert free.parameter_names == lik.parameter_names
-    assert free.without_front_bound() is free
+    assert free.with_config(front_decel_bound=False) is free
+    assert lik.with_config() is lik
     theta = np.tile(parent_mode(space)[0], (2, 1))
     theta[:, space.index("soft_depth_m")] = [0.0, 0.3]
     theta[1, 2] *= 13  # a front that stops hard against its damper after 300 mm
