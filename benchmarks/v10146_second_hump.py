@@ -1,7 +1,7 @@
 """Search the modes of v10146 for a model that gives the crossmember's second hump.
 
-NHTSA test 10146's crossmember 093 decelerates at 19-20 g from 38 to 50 ms and at 42-45
-g at 63-65 ms, after the engine channel 095 has stopped (docs/diagnosis.md, section on
+NHTSA test 10146's crossmember 093 decelerates at 19-25 g from 38 to 50 ms and at 36-42
+g at 57-65 ms (CFC60), after the engine channel 095 has stopped (docs/diagnosis.md, section on
 v10146). A load that grows with the closure of the m1-m2 link (a bottoming out) would
 give it; the diagnosis' warm starts never land there. This script fits, with the
 diagnosis' own likelihood (channels 95:m1 and 93:m2, the DPD, every default) and its
@@ -137,7 +137,7 @@ def main(argv=None) -> None:
     }
     for label in chosen:
         extensions, grid = MODELS[label]
-        lik, space = make_fit._problem(list(extensions))
+        lik, space = make_fit.problem(list(extensions))
         ends, best = [], None
         for values in itertools.product(*grid.values()):
             start = {**FIXED, **dict(zip(grid, values, strict=True))}

@@ -445,7 +445,10 @@ class ModeFitter:
         self.jobs = int(jobs)
         self.latest_contact_s = latest_contact_s
 
-    def _problem(self, extensions: Sequence[str]):
+    def problem(self, extensions: Sequence[str]) -> tuple[CrashLikelihood, ParameterSpace]:
+        """The likelihood and prior space of the paper's model plus ``extensions`` on
+        this recording, as every fit of this fitter uses them (first contact bounded
+        when ``latest_contact_s`` is set)."""
         from bayescrash.inference.assembly import likelihood_and_space
 
         lik, space = likelihood_and_space(
@@ -459,7 +462,7 @@ class ModeFitter:
     def __call__(
         self, extensions: Sequence[str], parent: CandidateFit | None = None
     ) -> CandidateFit:
-        lik, space = self._problem(extensions)
+        lik, space = self.problem(extensions)
         if parent is None:
             return fit_map(lik, space, extensions, self.rng, self.n_starts)
         return fit_from_parent(
@@ -492,7 +495,7 @@ class ModeFitter:
         ) as pool:
             out = []
             for i, (modes, notes) in enumerate(pool.map(_fit_in_worker, tasks)):
-                lik, space = self._problem(tasks[i][0])
+                lik, space = self.problem(tasks[i][0])
                 out.append(CandidateFit.from_modes(tasks[i][0], lik, space, modes, notes))
                 done(i)
         return out
@@ -521,7 +524,7 @@ def _adopt_fitter(fitter: ModeFitter) -> None:
 
 def _fit_in_worker(task: tuple[tuple[str, ...], list[dict[str, float]], bool]):
     extensions, starts, quantile_starts = task
-    lik, space = _WORKER_FITTER._problem(extensions)
+    lik, space = _WORKER_FITTER.problem(extensions)
     fit = fit_from_parent(lik, space, extensions, starts, quantile_starts)
     return fit.modes, fit.notes
 
