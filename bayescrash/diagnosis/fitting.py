@@ -9,7 +9,6 @@ docs/diagnosis.md#fitting-a-candidate.
 from __future__ import annotations
 
 import warnings
-import zlib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -291,7 +290,10 @@ def fit_map(
     n_starts: int = 3,
 ) -> CandidateFit:
     """Least-squares seed refined to the posterior mode (see module docstring)."""
-    seed = least_squares_seed(lik, space, rng, n_starts)
+    with np.errstate(all="ignore"):
+        lsq = fit_least_squares(lik, space, rng, n_starts)
+    seed = np.array([[lsq.values()[n] for n in space.names]])
+    seed = np.clip(seed, space.lower + 1e-9 * np.abs(space.lower) + 1e-12, space.upper * (1 - 1e-9))
     log_post = LogPosterior(lik, space)
     u_map = find_mode(log_post, space.to_unconstrained(seed)[0])
     theta = space.from_unconstrained(u_map[None, :])[0]
@@ -329,40 +331,6 @@ def _start_values(spec, prior, quantiles: bool = False) -> list[float]:
         draws = prior.sample(np.random.default_rng(0), 2001)
         out.extend(float(q) for q in np.quantile(draws, START_QUANTILES))
     return out
-
-
-def least_squares_start(
-    lik: CrashLikelihood, space: ParameterSpace, extensions: Sequence[str], n_starts: int = 3
-) -> dict[str, float]:
-    """A candidate's own multi-start least-squares fit, by parameter name.
-
-    A start for its mode search that owes nothing to the parent's modes: a law that
-    changes how the front unloads can move the shared parameters to another basin
-    than the linear model's (on a plastically unloading car the linear model's mode is
-    a weak spring behind a strong damper, the candidate's a stiff spring that unloads
-    stiffly; docs/diagnosis.md#fitting-a-candidate). The prior starts are drawn from a
-    generator seeded by the candidate's name, so that the fit is the same in any
-    process and in any order.
-    """
-    rng = np.random.default_rng(zlib.crc32("+".join(extensions).encode()))
-    seed = least_squares_seed(lik, space, rng, n_starts)[0]
-    return {n: float(v) for n, v in zip(space.names, seed, strict=True)}
-
-
-def least_squares_seed(
-    lik: CrashLikelihood, space: ParameterSpace, rng: np.random.Generator, n_starts: int = 3
-) -> np.ndarray:
-    """The multi-start least-squares fit, every parameter, shape (1, n_dim); nudged
-    inside the bounds, where a value on one (a neutral 0 of a log-scaled parameter)
-    has no unconstrained image."""
-    with np.errstate(all="ignore"):
-        lsq = fit_least_squares(lik, space, rng, n_starts)
-    seed = np.array([[lsq.values()[n] for n in space.names]])
-    span = space.upper - space.lower
-    finite = np.isfinite(span)
-    lower = space.lower + np.where(finite, 1e-9 * np.where(finite, span, 0.0), 1e-12)
-    upper = space.upper - np.where(finite, 1e-9 * np.where(finite, span, 0.0), 0.0)
-    return np.clip(seed, lower, upper)
 
 
 def fit_from_parent(
@@ -435,8 +403,7 @@ class ModeFitter:
     ``fitter(extensions, parent)`` fits one: the baseline (``parent`` None) by the
     multi-start least squares of :func:`fit_map`, a candidate warm-started from its
     parent's modes (:func:`fit_from_parent`; a candidate of the linear model also
-    starts its new parameters at their prior quantiles, and from its own least-squares
-    fit: :func:`least_squares_start`). ``fitter.many(requests)`` fits several
+    starts its new parameters at their prior quantiles). ``fitter.many(requests)`` fits several
     warm-started ones at once, in ``jobs`` forked processes when ``jobs > 1``: the
     same modes and evidences as one by one (each fit is deterministic), in about
     ``1/jobs`` of the time (docs/diagnosis.md#fitting-a-candidate).
@@ -495,21 +462,12 @@ class ModeFitter:
     def __call__(
         self, extensions: Sequence[str], parent: CandidateFit | None = None
     ) -> CandidateFit:
-        if parent is None:
-            lik, space = self.problem(extensions)
-            return fit_map(lik, space, extensions, self.rng, self.n_starts)
-        return self.child(extensions, parent_starts(parent), not parent.extensions)
-
-    def child(
-        self, extensions: Sequence[str], starts: list[dict[str, float]], of_linear: bool
-    ) -> CandidateFit:
-        """A child fitted from its parent's modes ``starts``; a candidate of the linear
-        model (``of_linear``) also starts its new parameters at their prior quantiles and
-        from its own least-squares fit (:func:`least_squares_start`)."""
         lik, space = self.problem(extensions)
-        if of_linear:
-            starts = [*starts, least_squares_start(lik, space, extensions, self.n_starts)]
-        return fit_from_parent(lik, space, extensions, starts, quantile_starts=of_linear)
+        if parent is None:
+            return fit_map(lik, space, extensions, self.rng, self.n_starts)
+        return fit_from_parent(
+            lik, space, extensions, parent_starts(parent), quantile_starts=not parent.extensions
+        )
 
     def many(
         self,
@@ -565,8 +523,9 @@ def _adopt_fitter(fitter: ModeFitter) -> None:
 
 
 def _fit_in_worker(task: tuple[tuple[str, ...], list[dict[str, float]], bool]):
-    extensions, starts, of_linear = task
-    fit = _WORKER_FITTER.child(extensions, starts, of_linear)
+    extensions, starts, quantile_starts = task
+    lik, space = _WORKER_FITTER.problem(extensions)
+    fit = fit_from_parent(lik, space, extensions, starts, quantile_starts)
     return fit.modes, fit.notes
 
 
