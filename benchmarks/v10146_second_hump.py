@@ -31,6 +31,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+from v10146_recording_checks import kinematics
 
 ROOT = Path(__file__).resolve().parents[1]
 RECORDING = ROOT.parent / "shared" / "nhtsa" / "v10146"
@@ -97,15 +98,13 @@ def m2_profile(fit) -> dict:
 
 
 def recorded_093() -> dict:
-    """Channel 093's CFC60 deceleration (g) at :data:`TIMES_S` from contact."""
+    """Channel 093's CFC60 deceleration (g) at :data:`TIMES_S` from contact (the recording
+    checks' reading: pre-contact mean removed)."""
     from bayescrash.recordings import load_recording
-    from bayescrash.signal import cfc_filter
     from bayescrash.units import G0
 
-    ch = load_recording(RECORDING, channels=["93"]).channel("93")
-    a = cfc_filter(ch.values, ch.dt_s, "CFC60")
-    a = a - a[ch.time < 0].mean()
-    return {f"{1e3 * s:.0f} ms": float(a[np.searchsorted(ch.time, s)] / G0) for s in TIMES_S}
+    k = kinematics(load_recording(RECORDING, channels=["93"]), ("93",))
+    return {f"{1e3 * s:.0f} ms": float(k["a"][np.searchsorted(k["t"], s)] / G0) for s in TIMES_S}
 
 
 def main(argv=None) -> None:
