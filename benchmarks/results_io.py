@@ -13,7 +13,16 @@ from pathlib import Path
 
 RESULTS = Path(__file__).resolve().parent / "results"
 #: Table order.
-ORDER = ("solver", "extended", "diagnosis", "compile", "calibration", "propagation", "coverage")
+ORDER = (
+    "solver",
+    "extended",
+    "filter",
+    "diagnosis",
+    "compile",
+    "calibration",
+    "propagation",
+    "coverage",
+)
 
 
 def write_result(

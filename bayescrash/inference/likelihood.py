@@ -238,9 +238,9 @@ class CrashLikelihood:
         self.sim_grid = self._sim_grid()
         self.channels = tuple(self._prepared(o) for o in self.observations)
         self.outputs = tuple(dict.fromkeys(o.output for o in self.observations))
-        self.front_operator = None
+        self.front_samples = None
         if self.config.front_decel_bound:
-            self.front_operator = self._front_operator()
+            self.front_samples = self._front_samples()
             self.outputs = tuple(dict.fromkeys((*self.outputs, "a1")))
         self.crush_sd_m = self.config.static_crush_sd_m
         self.static_crush_mm = static_crush_mm
@@ -269,22 +269,17 @@ class CrashLikelihood:
         n1 = int(np.ceil((end - ref) / self.dt - 1e-9))
         return TimeGrid(ref + n0 * self.dt, self.dt, n1 - n0 + 1)
 
-    def _front_operator(self) -> tuple[np.ndarray, np.ndarray]:
-        """Model ``a1`` on the simulated grid to its CFC-filtered samples every
-        :data:`FRONT_DECEL_STEP_S` from first contact's earliest (t = -20 ms) to the end
-        of the fit window: the operator, shape (n_sim, m), and the samples' times,
-        shape (m,); shared like :meth:`_prepared`."""
-        per_obs = _PREPARED.setdefault(self.observations[0], {})
-        key = ("front", self.config.cfc, self.sim_grid)
-        if key not in per_obs:
-            g = self.sim_grid
-            end = max(o.window[1] for o in self.observations)
-            times = np.arange(max(g.t0_s, -0.02), end + 1e-12, FRONT_DECEL_STEP_S)
-            cols = np.rint((times - g.t0_s) / g.dt_s).astype(np.int64)
-            cols = np.unique(np.clip(cols, 0, g.n_samples - 1))
-            op = filter_operator(g.n_samples, g.dt_s, [self.config.cfc], cols)
-            per_obs[key] = (op, g.t0_s + g.dt_s * cols)
-        return per_obs[key]
+    def _front_samples(self) -> tuple[np.ndarray, np.ndarray]:
+        """Samples of the simulated grid on which the bound reads the model's CFC-filtered
+        ``a1``: every :data:`FRONT_DECEL_STEP_S` from first contact's earliest
+        (t = -20 ms) to the end of the fit window; their indices and times, each shape
+        (m,)."""
+        g = self.sim_grid
+        end = max(o.window[1] for o in self.observations)
+        times = np.arange(max(g.t0_s, -0.02), end + 1e-12, FRONT_DECEL_STEP_S)
+        cols = np.rint((times - g.t0_s) / g.dt_s).astype(np.int64)
+        cols = np.unique(np.clip(cols, 0, g.n_samples - 1))
+        return cols, g.t0_s + g.dt_s * cols
 
     def _prepared(self, obs: Observation) -> ChannelData:
         """:meth:`_prepare`, shared by every likelihood of the same observation, settings
@@ -472,10 +467,11 @@ class CrashLikelihood:
             if ch.velocity is not None:
                 preds[ch.velocity.name] = acc @ ch.velocity.operator
         scalars = dict(resp.scalars)
-        if self.front_operator is not None:
-            op, times = self.front_operator
+        if self.front_samples is not None:
+            cols, times = self.front_samples
+            a1 = cfc_filter(resp["a1"], self.dt, self.config.cfc)[:, cols]
             start = self.model.contact_times(theta_model) + FRONT_DECEL_AFTER_CONTACT_S
-            decel = np.where(times[None, :] >= start[:, None], -(resp["a1"] @ op), 0.0)
+            decel = np.where(times[None, :] >= start[:, None], -a1, 0.0)
             scalars["front_decel_peak_mps2"] = decel.max(axis=1)
         return preds, scalars
 
@@ -507,7 +503,7 @@ class CrashLikelihood:
                 out[ch.velocity.name] = terms[:, ch.data.size :]
         if self.crush_observed_m is not None:
             out["static_crush"] = self._crush_term(scalars, theta.shape[0])
-        if self.front_operator is not None:
+        if self.front_samples is not None:
             out[FRONT_DECEL_GROUP] = front_decel_term(scalars["front_decel_peak_mps2"])
         return out, preds, scalars
 
@@ -563,7 +559,7 @@ class CrashLikelihood:
         density falls as a half-normal of ``scale_mps2`` beyond ``bound_mps2``
         (:func:`front_decel_term`), read from ``after_contact_s`` after first contact.
         """
-        if self.front_operator is None:
+        if self.front_samples is None:
             return None
         return {
             "bound_mps2": FRONT_DECEL_BOUND_MPS2,
@@ -585,7 +581,7 @@ class CrashLikelihood:
                 f"static crush {1000 * self.crush_observed_m:.0f} mm "
                 f"(sd {1000 * self.crush_sd_m:.0f} mm with the model-form allowance)"
             )
-        if self.front_operator is not None:
+        if self.front_samples is not None:
             lines.append(
                 f"front mass peak deceleration bound {FRONT_DECEL_BOUND_MPS2 / G0:.0f} g "
                 f"(CFC{self.config.cfc}, from {1000 * FRONT_DECEL_AFTER_CONTACT_S:.0f} ms after "

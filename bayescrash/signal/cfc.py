@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import re
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.signal import filtfilt, lfilter, lfilter_zi
+from scipy.signal import lfilter, lfilter_zi
 
 from bayescrash.errors import InvalidParameterError
 from bayescrash.signal.kinematics import _as_signal, _check_dt
@@ -170,7 +171,46 @@ def cfc_filter(
         padlen = _padlen(n, dt, float(value))
     elif not 0 <= int(padlen) < n:
         raise InvalidParameterError(f"padlen must be in [0, {n - 1}], got {padlen!r}")
-    return filtfilt(b, a, arr, axis=-1, padtype="odd", padlen=int(padlen))
+    rows = np.ascontiguousarray(arr.reshape(-1, n))
+    return _filtfilt(rows, b, a, lfilter_zi(b, a), int(padlen)).reshape(arr.shape)
+
+
+@numba.njit(cache=True)
+def _filtfilt(
+    x: np.ndarray, b: np.ndarray, a: np.ndarray, zi: np.ndarray, pad: int
+) -> np.ndarray:  # pragma: no cover - jit
+    """Forward-backward 2-pole recursion of rows ``x`` (rows, n): :func:`scipy.signal.filtfilt`
+    with ``padtype="odd"``, ``padlen=pad``, all rows advanced together (time outer, rows
+    inner, so the recursion vectorizes across rows)."""
+    rows, n = x.shape
+    m = n + 2 * pad
+    ext = np.empty((m, rows))  # the odd-reflected signal, time-major
+    for k in range(n):
+        for r in range(rows):
+            ext[pad + k, r] = x[r, k]
+    for k in range(pad):
+        for r in range(rows):
+            ext[k, r] = 2.0 * x[r, 0] - x[r, pad - k]
+            ext[pad + n + k, r] = 2.0 * x[r, n - 1] - x[r, n - 2 - k]
+    b0, b1, b2, a1, a2 = b[0], b[1], b[2], a[1], a[2]
+    z0, z1 = np.empty(rows), np.empty(rows)
+    for direction in range(2):  # forward, then backward over the forward pass's output
+        first = 0 if direction == 0 else m - 1
+        for r in range(rows):  # lfilter_zi scaled by the first sample of the pass
+            z0[r], z1[r] = zi[0] * ext[first, r], zi[1] * ext[first, r]
+        for j in range(m):
+            k = j if direction == 0 else m - 1 - j
+            for r in range(rows):  # direct form II transposed
+                xi = ext[k, r]
+                yi = b0 * xi + z0[r]
+                z0[r] = b1 * xi - a1 * yi + z1[r]
+                z1[r] = b2 * xi - a2 * yi
+                ext[k, r] = yi
+    out = np.empty((rows, n))
+    for k in range(n):
+        for r in range(rows):
+            out[r, k] = ext[pad + k, r]
+    return out
 
 
 def cfc_filter_transpose(g: ArrayLike, dt: float, cfc: str | float | None) -> np.ndarray:

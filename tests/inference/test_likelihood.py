@@ -198,11 +198,14 @@ def test_front_decel_bound_reads_the_unrecorded_front_mass(model):
     """Compartment channel only: the front mass's CFC60 peak is still read and bounded,
     from 10 ms after contact on (the Kelvin front's c1 v0 step at contact is left out).
 
-    Reference: the model's a1 filtered by the signal module's own CFC60 and read every
-    1 ms from 10 ms after contact to the end of the window (not the likelihood's
-    operator).
+    Reference: the model's a1 filtered by scipy's ``filtfilt`` with the J211 coefficients
+    and the signal module's padding, and read every 1 ms from 10 ms after contact to the
+    end of the window.
     """
+    from scipy.signal import filtfilt
+
     from bayescrash.inference.likelihood import FRONT_DECEL_GROUP, front_decel_term
+    from bayescrash.signal import cfc_coefficients
 
     g0 = 9.80665
     rec = synthetic_recording(model, TRUTH, np.random.default_rng(0), masses=("m2",))
@@ -217,7 +220,9 @@ def test_front_decel_bound_reads_the_unrecorded_front_mass(model):
     theta = np.array([np.r_[stiff, 0.0, 8.0, 0.6], np.r_[stiff, 0.3, 8.0, 0.6]])
     terms, _, scalars = lik.evaluate(theta)
     g = lik.sim_grid
-    a1 = cfc_filter(soft.simulate(theta[:, :5], g, ("a1",))["a1"], g.dt_s, 60)
+    raw = soft.simulate(theta[:, :5], g, ("a1",))["a1"]
+    pad = int(np.ceil(10 / (np.sqrt(0.5) * 2 * np.pi * 2.0775 * 60) / g.dt_s))  # 10 tau
+    a1 = filtfilt(*cfc_coefficients(g.dt_s, 60), raw, axis=-1, padtype="odd", padlen=pad)
     on_ms = np.isclose(np.mod(np.rint(g.times / g.dt_s), round(0.001 / g.dt_s)), 0)
     keep = on_ms & (g.times >= 0.010 - 1e-9) & (g.times <= obs[0].window[1] + 1e-9)
     expected = np.max(-a1[:, keep], axis=1)

@@ -121,6 +121,31 @@ def test_batched_filter_equals_rows():
             np.testing.assert_allclose(y[i, j], cfc_filter(x[i, j], DT, 180), rtol=1e-12)
 
 
+@pytest.mark.parametrize(
+    ("shape", "dt", "cfc", "padlen"),
+    [
+        ((20, 2601), 1e-4, 60, None),
+        ((2601,), 1e-4, 180, None),
+        ((3, 4, 500), 1e-3, 60, 7),
+        ((5, 9), DT, 1000, None),
+        ((2, 50), DT, 60, 0),
+    ],
+)
+def test_filter_is_scipy_filtfilt_with_odd_padding(shape, dt, cfc, padlen):
+    """The compiled forward-backward recursion against scipy's ``filtfilt`` (the same
+    J211 coefficients, odd padding of 10 time constants, at most n - 1; ``lfilter_zi``
+    start), including padding as long as the signal and none."""
+    from scipy.signal import filtfilt
+
+    x = np.random.default_rng(4).normal(size=shape).cumsum(axis=-1)
+    tau = 1.0 / (np.sqrt(0.5) * 2.0 * np.pi * 2.0775 * cfc)
+    pad = min(shape[-1] - 1, max(6, int(np.ceil(10 * tau / dt)))) if padlen is None else padlen
+    ref = filtfilt(*cfc_coefficients(dt, cfc), x, axis=-1, padtype="odd", padlen=pad)
+    got = cfc_filter(x, dt, cfc, padlen=padlen)
+    assert got.shape == x.shape
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+
+
 def test_string_classes_and_no_filter():
     x = np.random.default_rng(2).normal(size=300)
     np.testing.assert_array_equal(cfc_filter(x, DT, "CFC60"), cfc_filter(x, DT, 60))
