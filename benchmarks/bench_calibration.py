@@ -11,10 +11,14 @@ point; its ESS comes from ``arviz.ess`` on the second half of its chains.
 Uses the bundled default recording when it exists, else a synthetic recording with
 known truth. Targets: converged in < 60 s; >= 50x the reference's ESS per second.
 
-    python benchmarks/bench_calibration.py [--naive-seconds 60] [--jobs N]
+    python benchmarks/bench_calibration.py [--naive-seconds 60] [--jobs N] [--seeds K]
 
 ``--jobs`` (default every usable core, as ``calibrate``'s command line) processes share
 the walkers of our run (docs/calibration.md#parallel-walkers); the reference runs in one.
+``--seeds K`` (default 8) also calibrates seeds ``seed + 1 ... seed + K - 1`` and prints
+their wall times, steps and median: where the convergence rule first holds is the
+seed's (and the arithmetic's round-off's) draw, so one seed's time can double or halve
+with no change in speed (docs/calibration.md#benchmark).
 """
 
 from __future__ import annotations
@@ -116,7 +120,10 @@ def main() -> None:
     p.add_argument("--naive-seconds", type=float, default=60.0)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--jobs", type=int, default=usable_cores(), help="processes sharing our walkers")
+    p.add_argument("--seeds", type=int, default=8, help="seeds calibrated for the median (>= 1)")
     args = p.parse_args()
+    if args.seeds < 1:
+        p.error("--seeds must be at least 1")
     rec, label = _recording()
     print(f"recording: {label}")
     t0 = time.perf_counter()
@@ -143,15 +150,42 @@ def main() -> None:
         f"ESS/s ratio ours/naive: {ratio:.0f}x (target >= 50x); "
         f"wall {wall:.1f} s (target < 60 s, converged)"
     )
+    runs = [{"seed": args.seed, "wall_s": wall, "n_steps": s["diagnostics"]["n_steps"]}]
+    for seed in range(args.seed + 1, args.seed + args.seeds):
+        t0 = time.perf_counter()
+        other = calibrate(rec, seed=seed, sampler=SamplerSettings(jobs=args.jobs)).summary
+        runs.append(
+            {
+                "seed": seed,
+                "wall_s": time.perf_counter() - t0,
+                "n_steps": other["diagnostics"]["n_steps"],
+            }
+        )
+        print(
+            f"seed {seed}: {runs[-1]['wall_s']:.1f} s, {runs[-1]['n_steps']} steps, "
+            f"converged={other['converged']}"
+        )
+    median = float(np.median([r["wall_s"] for r in runs]))
+    steps = [r["n_steps"] for r in runs]
+    print(f"median over {len(runs)} seeds: {median:.1f} s ({min(steps)}-{max(steps)} steps)")
     write_result(
         "calibration",
         "`bench_calibration.py`: default calibration of the bundled recording to "
         f"R-hat < 1.01, ESS > 400 ({args.jobs} process{'es' if args.jobs > 1 else ''})",
-        f"{wall:.1f} s, {ours:.0f} ESS/s",
+        f"{wall:.1f} s, {ours:.0f} ESS/s at seed {args.seed} ({runs[0]['n_steps']:,} steps); "
+        f"median {median:.1f} s over seeds {args.seed}-{args.seed + len(runs) - 1} "
+        f"({min(steps):,}-{max(steps):,} steps)",
         f"emcee + solve_ivp + independent-Gaussian likelihood: {naive['ess_per_s']:.2f} ESS/s",
         f"x{ratio:.0f}",
         "< 60 s, >= 50x",
-        {"wall_s": wall, "ess_per_s": ours, "naive": naive, "converged": s["converged"]},
+        {
+            "wall_s": wall,
+            "ess_per_s": ours,
+            "naive": naive,
+            "converged": s["converged"],
+            "seeds": runs,
+            "median_wall_s": median,
+        },
     )
 
 
