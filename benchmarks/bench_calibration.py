@@ -115,6 +115,13 @@ def run_naive(result, seconds: float, seed: int = 0):
     }
 
 
+def timed_calibration(rec, seed: int, jobs: int):
+    """The default calibration of ``rec`` at ``seed`` and its wall time (s)."""
+    t0 = time.perf_counter()
+    result = calibrate(rec, seed=seed, sampler=SamplerSettings(jobs=jobs))
+    return result, time.perf_counter() - t0
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--naive-seconds", type=float, default=60.0)
@@ -126,9 +133,7 @@ def main() -> None:
         p.error("--seeds must be at least 1")
     rec, label = _recording()
     print(f"recording: {label}")
-    t0 = time.perf_counter()
-    result = calibrate(rec, seed=args.seed, sampler=SamplerSettings(jobs=args.jobs))
-    wall = time.perf_counter() - t0
+    result, wall = timed_calibration(rec, args.seed, args.jobs)
     s = result.summary
     ours = s["ess_bulk_min"] / wall
     print(
@@ -152,14 +157,10 @@ def main() -> None:
     )
     runs = [{"seed": args.seed, "wall_s": wall, "n_steps": s["diagnostics"]["n_steps"]}]
     for seed in range(args.seed + 1, args.seed + args.seeds):
-        t0 = time.perf_counter()
-        other = calibrate(rec, seed=seed, sampler=SamplerSettings(jobs=args.jobs)).summary
+        other, other_wall = timed_calibration(rec, seed, args.jobs)
+        other = other.summary
         runs.append(
-            {
-                "seed": seed,
-                "wall_s": time.perf_counter() - t0,
-                "n_steps": other["diagnostics"]["n_steps"],
-            }
+            {"seed": seed, "wall_s": other_wall, "n_steps": other["diagnostics"]["n_steps"]}
         )
         print(
             f"seed {seed}: {runs[-1]['wall_s']:.1f} s, {runs[-1]['n_steps']} steps, "
