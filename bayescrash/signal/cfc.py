@@ -6,6 +6,7 @@ at the ends. See docs/signal.md#cfc-filter for the design equations and end hand
 
 from __future__ import annotations
 
+import functools
 import re
 
 import numba
@@ -124,6 +125,20 @@ def cfc_coefficients(dt: float, cfc: str | float) -> tuple[np.ndarray, np.ndarra
     return np.array([a0, 2.0 * a0, a0]), np.array([1.0, -b1, -b2])
 
 
+@functools.lru_cache(maxsize=64)
+def _recursion(dt: float, cfc: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`cfc_coefficients` and their ``lfilter_zi``, read-only, kept per (dt, cfc).
+
+    A sampler filters a batch at the same ``dt`` and class thousands of times; deriving
+    the start state costs as much as filtering 20 rows of 40 samples.
+    """
+    b, a = cfc_coefficients(dt, cfc)
+    zi = lfilter_zi(b, a)
+    for arr in (b, a, zi):
+        arr.setflags(write=False)
+    return b, a, zi
+
+
 def _padlen(n: int, dt: float, cfc: float) -> int:
     """Samples padded at each end: 10 filter time constants, at most n - 1."""
     tau = 1.0 / (np.sqrt(0.5) * 2.0 * np.pi * CFC_DESIGN_FACTOR * cfc)
@@ -165,14 +180,14 @@ def cfc_filter(
     arr = _as_signal(x, name="x")
     if value is None:
         return arr.copy()
-    b, a = cfc_coefficients(dt, value)
+    b, a, zi = _recursion(dt, float(value))
     n = arr.shape[-1]
     if padlen is None:
         padlen = _padlen(n, dt, float(value))
     elif not 0 <= int(padlen) < n:
         raise InvalidParameterError(f"padlen must be in [0, {n - 1}], got {padlen!r}")
     rows = np.ascontiguousarray(arr.reshape(-1, n))
-    return _filtfilt(rows, b, a, lfilter_zi(b, a), int(padlen)).reshape(arr.shape)
+    return _filtfilt(rows, b, a, zi, int(padlen)).reshape(arr.shape)
 
 
 @numba.njit(cache=True)
@@ -241,7 +256,7 @@ def cfc_filter_transpose(g: ArrayLike, dt: float, cfc: str | float | None) -> np
     arr = np.atleast_2d(np.asarray(g, dtype=float))
     if value is None:
         return np.array(g, dtype=float, copy=True)
-    b, a = cfc_coefficients(dt, value)
+    b, a, zi = _recursion(dt, float(value))
     n = arr.shape[-1]
     p = _padlen(n, dt, float(value))
     big = n + 2 * p
