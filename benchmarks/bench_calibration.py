@@ -13,8 +13,10 @@ known truth. Targets: converged in < 60 s; >= 50x the reference's ESS per second
 
     python benchmarks/bench_calibration.py [--naive-seconds 60] [--jobs N] [--seeds K]
 
-``--jobs`` (default every usable core, as ``calibrate``'s command line) processes share
-the walkers of our run (docs/calibration.md#parallel-walkers); the reference runs in one.
+``--jobs`` (default every usable core, as ``calibrate``'s command line) is the most
+processes that share the walkers of our run; the run keeps one where its first calls
+find that faster (docs/calibration.md#parallel-walkers), and each line says how many it
+kept. The reference runs in one.
 ``--seeds K`` (default 8) also calibrates seeds ``seed + 1 ... seed + K - 1`` and prints
 their wall times, steps and median: where the convergence rule first holds is the
 seed's (and the arithmetic's round-off's) draw, so one seed's time can double or halve
@@ -122,6 +124,12 @@ def timed_calibration(rec, seed: int, jobs: int):
     return result, time.perf_counter() - t0
 
 
+def _run_row(seed: int, wall: float, summary: dict) -> dict:
+    """One seed's line of the result file."""
+    n_steps = summary["diagnostics"]["n_steps"]
+    return {"seed": seed, "wall_s": wall, "n_steps": n_steps, "processes": summary["processes"]}
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--naive-seconds", type=float, default=60.0)
@@ -138,7 +146,8 @@ def main() -> None:
     ours = s["ess_bulk_min"] / wall
     print(
         f"default calibration: converged={s['converged']} wall {wall:.1f} s "
-        f"(sampling {s['sampling_wall_s']:.1f} s, {s['diagnostics']['n_steps']} steps), "
+        f"(sampling {s['sampling_wall_s']:.1f} s, {s['diagnostics']['n_steps']} steps, "
+        f"{s['processes']} of {args.jobs} processes kept), "
         f"R-hat max {s['rhat_max']:.4f}, bulk ESS min {s['ess_bulk_min']:.0f}, "
         f"ESS/s {ours:.1f}"
     )
@@ -155,16 +164,14 @@ def main() -> None:
         f"ESS/s ratio ours/naive: {ratio:.0f}x (target >= 50x); "
         f"wall {wall:.1f} s (target < 60 s, converged)"
     )
-    runs = [{"seed": args.seed, "wall_s": wall, "n_steps": s["diagnostics"]["n_steps"]}]
+    runs = [_run_row(args.seed, wall, s)]
     for seed in range(args.seed + 1, args.seed + args.seeds):
         other, other_wall = timed_calibration(rec, seed, args.jobs)
         other = other.summary
-        runs.append(
-            {"seed": seed, "wall_s": other_wall, "n_steps": other["diagnostics"]["n_steps"]}
-        )
+        runs.append(_run_row(seed, other_wall, other))
         print(
             f"seed {seed}: {runs[-1]['wall_s']:.1f} s, {runs[-1]['n_steps']} steps, "
-            f"converged={other['converged']}"
+            f"{other['processes']} process(es) kept, converged={other['converged']}"
         )
     median = float(np.median([r["wall_s"] for r in runs]))
     steps = [r["n_steps"] for r in runs]
@@ -172,7 +179,7 @@ def main() -> None:
     write_result(
         "calibration",
         "`bench_calibration.py`: default calibration of the bundled recording to "
-        f"R-hat < 1.01, ESS > 400 ({args.jobs} process{'es' if args.jobs > 1 else ''})",
+        f"R-hat < 1.01, ESS > 400 (at most {args.jobs} process{'es' if args.jobs > 1 else ''})",
         f"{wall:.1f} s, {ours:.0f} ESS/s at seed {args.seed} ({runs[0]['n_steps']:,} steps); "
         f"median {median:.1f} s over seeds {args.seed}-{args.seed + len(runs) - 1} "
         f"({min(steps):,}-{max(steps):,} steps)",

@@ -201,8 +201,9 @@ def add_jobs_option(parser: argparse.ArgumentParser, shares: str) -> None:
         type=int,
         default=None,
         metavar="N",
-        help=f"processes that {shares} (default: every core this process may use, "
-        f"{usable_cores()} here); the results are the same for any N",
+        help=f"most processes that {shares} (default: every core this process may use, "
+        f"{usable_cores()} here; a cheap density keeps one, where its first calls "
+        "find that faster); the results are the same for any N",
     )
 
 

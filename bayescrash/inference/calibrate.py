@@ -136,6 +136,7 @@ def _summary(result_parts: dict) -> dict:
         "ess_bulk_min": report.ess_bulk_min,
         "wall_s": result_parts["wall_s"],
         "sampling_wall_s": chain.wall_s,
+        "processes": chain.processes,
         "ess_bulk_per_s": report.ess_bulk_min / max(result_parts["wall_s"], 1e-9),
         "stopped_by": chain.stopped_by,
         "n_steps": chain.n_steps,

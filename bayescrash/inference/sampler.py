@@ -14,7 +14,7 @@ import sys
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import emcee
@@ -68,10 +68,10 @@ class SamplerSettings:
         ``"de"`` (differential evolution 80 % + snooker 20 %, the default: shorter
         autocorrelation times on these posteriors) or ``"stretch"`` (emcee's default).
     jobs : int
-        Processes that share each batch of walkers' densities, this one included
-        (:class:`~bayescrash.inference.parallel.SplitDensity`). The densities agree to
-        the last digits for any ``jobs``, so the chain is the same; only the wall time
-        changes.
+        Most processes that share each batch of walkers' densities, this one included
+        (:class:`~bayescrash.inference.parallel.SplitDensity`, which keeps one process
+        where its first calls found that faster). The densities agree to the last
+        digits for any ``jobs``, so the chain is the same; only the wall time changes.
     """
 
     n_walkers: int | None = None
@@ -118,6 +118,9 @@ class ChainResult:
     wall_s : float
     stopped_by : str
         ``"converged"``, ``"max_steps"`` or ``"max_wall_s"``.
+    processes : int
+        Processes that shared the walkers once the split's probe had decided
+        (:class:`~bayescrash.inference.parallel.SplitDensity`).
     """
 
     chain: np.ndarray
@@ -128,6 +131,7 @@ class ChainResult:
     thin: int
     wall_s: float
     stopped_by: str
+    processes: int = 1
 
     @property
     def n_steps(self) -> int:
@@ -365,7 +369,8 @@ def run_ensemble(
     """
     settings = settings or SamplerSettings()
     with SplitDensity(log_prob, settings.jobs) as density:
-        return _run_ensemble(density, u0, rng, settings, bounds, fallback, checkpoint)
+        result = _run_ensemble(density, u0, rng, settings, bounds, fallback, checkpoint)
+        return replace(result, processes=density.jobs)
 
 
 def _run_ensemble(log_prob, u0, rng, settings, bounds, fallback, checkpoint) -> ChainResult:
