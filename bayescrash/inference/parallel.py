@@ -72,8 +72,9 @@ class SplitDensity:
     ``probe_calls`` is 0, the calls with at least two rows alternate between the split
     and one process, the first of each untimed, until ``probe_calls`` of each have been
     timed; then the split is kept if its median time per row is under
-    :data:`SPLIT_KEPT_BELOW` of one process's, else the workers are stopped. The values do not depend on the kind but for the
-    last digits (above), so the chain does not either.
+    :data:`SPLIT_KEPT_BELOW` of one process's, else the workers are stopped. The values
+    do not depend on the kind but for the last digits (above), so the chain does not
+    either.
 
     Parameters
     ----------

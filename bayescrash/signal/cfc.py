@@ -260,7 +260,7 @@ def cfc_filter_transpose(g: ArrayLike, dt: float, cfc: str | float | None) -> np
     n = arr.shape[-1]
     p = _padlen(n, dt, float(value))
     big = n + 2 * p
-    free = lfilter(b, a, np.zeros(big), zi=lfilter_zi(b, a))[0]  # response to zi alone
+    free = lfilter(b, a, np.zeros(big), zi=zi)[0]  # response to zi alone
 
     def recursion_t(v):  # transpose of the zero-state recursion, and of its zi x0 term
         out = lfilter(b, a, v[:, ::-1], axis=-1)[:, ::-1]
