@@ -66,6 +66,7 @@ def test_cli_on_synthetic_csv(csv_path, tmp_path, capsys):
         assert set(stats) == {"mean", "sd", "q05", "q95"}
         assert stats["q05"] <= stats["mean"] <= stats["q95"]
     assert isinstance(summary["converged"], bool)
+    assert summary["processes"] in (1, 2)  # --jobs 2 is the most; the run's probe decides
     assert set(summary["rating"]) == {"acc_m1", "acc_m2"}
     for rating in summary["rating"].values():
         for key in ("corridor", "phase", "magnitude", "slope", "overall"):

@@ -19,7 +19,7 @@ from bayescrash.cli.study import main as study
 from bayescrash.recordings import write_recording_csv
 
 ROOT = Path(__file__).resolve().parents[2]
-TIMING = ("wall_s", "sampling_wall_s", "ess_bulk_per_s")
+TIMING = ("wall_s", "sampling_wall_s", "ess_bulk_per_s", "processes")  # the machine's
 
 
 @pytest.fixture(scope="module")
