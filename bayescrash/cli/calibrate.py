@@ -205,7 +205,8 @@ def _print_report(result, paths: dict) -> None:
     s = result.summary
     print(
         f"calibration of {s['recording']} ({', '.join(c['name'] for c in s['channels'])}), "
-        f"design {s['design']}, {s['wall_s']:.1f} s"
+        f"design {s['design']}, {s['wall_s']:.1f} s "
+        f"({s['processes']} process{'es' if s['processes'] > 1 else ''} sharing the walkers)"
     )
     print(f"{'parameter':<14}{'mean':>14}{'sd':>12}{'q05':>14}{'q95':>14}")
     for name, v in {**s["parameters"], **s["noise_parameters"]}.items():
