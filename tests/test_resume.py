@@ -331,7 +331,12 @@ def test_killed_study_resumes_to_the_uninterrupted_result(tmp_path, csv_path, ca
     assert not (tmp_path / "killed.checkpoint").exists()
     for name in ("weak_damping", "strong_damping"):
         a, b = (_posterior_file(d / f"posterior_{name}.nc") for d in (whole, killed))
-        assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a), name
+        assert a.keys() == b.keys(), name
+        # the draws exactly; the stored log densities to their last digits, since each
+        # run's probe decides afresh whether a batch is split (BLAS round-off by batch size)
+        lp = ("sample_stats", "lp")
+        assert all(np.array_equal(a[k], b[k]) for k in a if k != lp), name
+        np.testing.assert_allclose(a[lp], b[lp], rtol=1e-12, atol=0.0)
     sa, sb = (json.loads((d / "summary.json").read_text()) for d in (whole, killed))
     for name in ("weak_damping", "strong_damping"):
         assert sa[name]["posterior"] == sb[name]["posterior"], name
