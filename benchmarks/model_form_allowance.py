@@ -21,8 +21,8 @@ Patterson and Candes 2019) of those intervals, per channel configuration (and, f
 quantity of ``model_form.STRATA``, per stratum of the named mechanisms), written to
 ``bayescrash/resources/model_form.json``; entries the rows do not refit are kept. Run
 it on the development sets only (``python -m truthsim.make_sets --set calibration
---seed 77`` and ``--seed 78``; the bundled table is fitted on both: 96 cars with the
-compartment channel, 72 with both accelerometers, docs/calibration.md#model-form-allowance).
+--seed 77`` and ``--seed 78``; the bundled table is fitted on both, 96 cars per
+configuration).
 
 ``score``: coverage of the reported intervals, and of the same intervals widened by
 the bundled corrections, on another set (the report set ``data/truth/calibration``),
