@@ -28,7 +28,8 @@ def reference(rail_ratio, gap, unload):
 
     def forces(y):
         x1, x2, v1, v2, xmax = y
-        ramp = 1.0 if gap <= 0 else min((x1 - gap) / DAMPER_ENGAGE_M, 1.0)
+        s = min(max((x1 - gap) / DAMPER_ENGAGE_M, 0.0), 1.0)
+        ramp = 1.0 if gap <= 0 else s * s * (3.0 - 2.0 * s)  # smoothstep engagement
         f_engine = k1 * (x1 - gap) + ramp * c1 * v1 if x1 >= gap else 0.0
         f_unload = max(kr * xmax - unload * kr * (xmax - x2), 0.0)
         f_rail = kr * x2 if x2 >= xmax else f_unload

@@ -37,10 +37,12 @@ def reference(extensions: dict, base=BASE, vehicle=VEHICLE, grid=GRID):
         return k1 * (x - soft) * max(1.0 + beta * x / REFERENCE_CRUSH_M, 0.1)
 
     def damper1(x, v):
-        # with a soft front the damper comes in linearly over 10 mm beyond the depth
+        # with a soft front the damper comes in over 10 mm beyond the depth, as the
+        # smoothstep 3 s^2 - 2 s^3 of the crush s past the depth (in units of 10 mm)
         if soft <= 0.0:
             return c1 * v
-        return c1 * v * min(max(x - soft, 0.0) / 0.01, 1.0)
+        s = min(max(x - soft, 0.0) / 0.01, 1.0)
+        return c1 * v * s * s * (3.0 - 2.0 * s)
 
     def forces(y):
         x1, x2, v1, v2, xmax = y
@@ -200,3 +202,22 @@ def test_a_soft_front_is_a_late_contact_in_the_accelerations_but_not_in_the_crus
     # the same pulse, but the soft front's crush counts the depth
     np.testing.assert_allclose(soft["x1"][0].max(), late["x1"].max() + depth, rtol=1e-3)
     assert soft["permanent_crush_m"][0] == pytest.approx(depth)
+
+
+def test_the_soft_fronts_damper_engagement_keeps_the_default_step_accurate():
+    """Default step against a tenth of it, through the engagement of a large damper.
+
+    With the damper ramped in linearly over 10 mm its force rate jumped at both ends of
+    the ramp, and the default step missed the fine one by 7e-5 of the peak (2026-12-25:
+    up to 2 nats of log-likelihood on NHTSA v10146's two channels); the smoothstep
+    engagement keeps the integrator's order: 8e-6 measured.
+    """
+    vehicle = Vehicle(600.0, 1119.0, 15.86)
+    grid = TimeGrid(-0.01, 1e-4, 2600)
+    model = CrashModel(vehicle, ["soft_front"])
+    theta = np.array([[2.26e6, 2.36e6, 1.12e5, 3.84e4, 0.084]])  # c1 v0 = 1.8 MN
+    default = simulate_extended(model, theta, grid, ("a1", "a2"))
+    fine = simulate_extended(model, theta, grid, ("a1", "a2"), max_step=1e-5)
+    for name in ("a1", "a2"):
+        peak = np.abs(fine[name]).max()
+        assert np.abs(default[name] - fine[name]).max() < 2e-5 * peak, name

@@ -15,9 +15,25 @@ import numpy as np
 from bayescrash.model.physics.base import Extension, ParameterSpec, register
 from bayescrash.model.priors import LogNormal
 
-#: Crush beyond the gap over which the engine's damper comes in linearly (m), so the
-#: engine meets the barrier without a force step (as its spring does).
+#: Crush beyond the gap over which the engine's damper comes in (m), so the engine
+#: meets the barrier without a force step (as its spring does).
 DAMPER_ENGAGE_M = 0.01
+
+
+@numba.njit(cache=True)
+def damper_engagement(s):  # pragma: no cover - jit
+    """Share ``3 s^2 - 2 s^3`` of a damper engaged over a crush ``s`` (in DAMPER_ENGAGE_M).
+
+    0 at ``s <= 0``, 1 at ``s >= 1``, with zero slope at both ends: the damper force's
+    rate has no jump, so the fixed-step integrator keeps its order through the
+    engagement (a linear ramp's two kinks cost the soft front up to 2 nats of
+    log-likelihood at the default step; docs/physics.md, section soft_front).
+    """
+    if s <= 0.0:
+        return 0.0
+    if s >= 1.0:
+        return 1.0
+    return s * s * (3.0 - 2.0 * s)
 
 
 @numba.njit(cache=True)
@@ -28,7 +44,7 @@ def front_hook(fs, fd, x, v, h, ho, p, po, commit):  # pragma: no cover - jit
         return 0.0, 0.0
     if gap <= 0.0:  # neutral: the paper's front element, damper step included
         return fs, fd
-    return p[0] * (x - gap), fd * min((x - gap) / DAMPER_ENGAGE_M, 1.0)
+    return p[0] * (x - gap), fd * damper_engagement((x - gap) / DAMPER_ENGAGE_M)
 
 
 @numba.njit(cache=True)

@@ -15,7 +15,7 @@ import numba
 import numpy as np
 
 from bayescrash.model.physics.base import Extension, ParameterSpec, register
-from bayescrash.model.physics.rail_load_path import DAMPER_ENGAGE_M
+from bayescrash.model.physics.rail_load_path import DAMPER_ENGAGE_M, damper_engagement
 from bayescrash.model.priors import LogNormal
 
 
@@ -32,7 +32,7 @@ def front_hook(fs, fd, x, v, h, ho, p, po, commit):  # pragma: no cover - jit
         return 0.0, 0.0
     if depth <= 0.0:  # neutral: the paper's front element
         return fs, fd
-    return p[0] * (x - depth), fd * min((x - depth) / DAMPER_ENGAGE_M, 1.0)
+    return p[0] * (x - depth), fd * damper_engagement((x - depth) / DAMPER_ENGAGE_M)
 
 
 @register

@@ -75,11 +75,13 @@ def _source_of(hook) -> str | None:
 
 
 def _constants_of(hook, seen: set | None = None) -> str:
-    """Numbers the hook's code (and each jitted helper it calls) reads from its globals.
+    """Numbers the hook's code reads from its globals, and each jitted helper it calls.
 
-    A constant imported from another module (``soft_front`` reads ``rail_load_path``'s
-    ``DAMPER_ENGAGE_M``) is frozen into the compiled kernel, but it is not in the hook's
-    own source: without it in the digest, changing it would load a stale kernel.
+    A constant or a helper imported from another module (``soft_front`` calls
+    ``rail_load_path``'s ``damper_engagement``, which reads ``DAMPER_ENGAGE_M``) is
+    frozen into the compiled kernel, but it is not in the hook's own source: without
+    the constant's value and the helper's module source in the digest, changing either
+    would load a stale kernel.
     """
     func = getattr(hook, "py_func", hook)
     seen = set() if seen is None else seen
@@ -91,7 +93,8 @@ def _constants_of(hook, seen: set | None = None) -> str:
         value = func.__globals__.get(name)
         if isinstance(value, (bool, int, float)):
             parts.append(f"{name}={value!r}")
-        elif hasattr(value, "py_func"):  # a jitted helper: its constants too
+        elif hasattr(value, "py_func"):  # a jitted helper: its source and constants too
+            parts.append(f"{name}:{_source_of(value)}")
             parts.append(_constants_of(value, seen))
     return ";".join(p for p in parts if p)
 
