@@ -202,13 +202,18 @@ class CandidateFit:
         ]
 
 
-def _gradient(f, u: np.ndarray) -> np.ndarray:
-    """Central-difference gradient of a vectorised f at u (n,), in one batched call."""
+def _value_and_gradient(f, u: np.ndarray, centre: np.ndarray) -> tuple[float, np.ndarray]:
+    """f at u (n,) and its central-difference gradient at ``centre``, in one batched call.
+
+    One call of ``1 + 2 n`` rows costs about what the ``2 n`` of the gradient alone do,
+    where a separate call for the value costs a quarter of them more (L-BFGS-B asks
+    for both at every point it tries).
+    """
     n = u.size
     steps = _FD_STEP * np.eye(n)
-    vals = f(np.vstack([u + steps, u - steps]))
+    vals = f(np.vstack([u[None, :], centre + steps, centre - steps]))
     with np.errstate(invalid="ignore"):  # -inf - -inf near a bound: NaN, masked by callers
-        return (vals[:n] - vals[n:]) / (2 * _FD_STEP)
+        return float(vals[0]), (vals[1 : 1 + n] - vals[1 + n :]) / (2 * _FD_STEP)
 
 
 def weigh_mode(
@@ -256,17 +261,17 @@ def find_mode(
         val = log_post(u[None, :])[0]
         return -val if np.isfinite(val) else 1e300
 
-    def neg_grad(u):
-        g = _gradient(log_post, np.clip(u, lo_in + _FD_STEP, hi_in - _FD_STEP))
-        return np.where(np.isfinite(g), -g, 0.0)
+    def neg_and_grad(u):
+        val, g = _value_and_gradient(log_post, u, np.clip(u, lo_in + _FD_STEP, hi_in - _FD_STEP))
+        return (-val if np.isfinite(val) else 1e300), np.where(np.isfinite(g), -g, 0.0)
 
     best, best_val = u0, neg(u0)
     for _ in range(rounds):
         b_lo, b_hi = np.maximum(lo_in, best - box), np.minimum(hi_in, best + box)
         sol = scipy.optimize.minimize(
-            neg,
+            neg_and_grad,
             best,
-            jac=neg_grad,
+            jac=True,
             method="L-BFGS-B",
             bounds=scipy.optimize.Bounds(b_lo, b_hi),
             options={"maxiter": 200},
