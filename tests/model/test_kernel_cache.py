@@ -191,3 +191,26 @@ def test_a_changed_imported_constant_changes_the_module(monkeypatch):
     assert before != after  # a new digest, so a new module: the old kernel is not loaded
     monkeypatch.undo()
     assert kernel_cache.generated_source(model)[0] == before
+
+
+def test_a_changed_imported_helper_changes_the_module(tmp_path, monkeypatch):
+    """A jitted helper a hook imports is compiled into the kernel: its source is hashed.
+
+    The stand-in reads no constant, as the real helper, so only its source differs.
+    """
+    from bayescrash.model.physics import soft_front
+
+    mod = tmp_path / "linear_engagement.py"
+    mod.write_text(
+        "import numba\n\n\n@numba.njit(cache=True)\n"
+        "def damper_engagement(s):\n"
+        "    return min(max(s, 0.0), 1.0)\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    linear = __import__(mod.stem).damper_engagement
+    model = CrashModel(Vehicle(375.0, 1125.0, 15.6), ("soft_front",))
+    before = kernel_cache.generated_source(model)[0]
+    monkeypatch.setattr(soft_front, "damper_engagement", linear)
+    assert kernel_cache.generated_source(model)[0] != before
+    monkeypatch.undo()
+    assert kernel_cache.generated_source(model)[0] == before

@@ -77,8 +77,8 @@ def _source_of(hook) -> str | None:
 def _constants_of(hook, seen: set | None = None) -> str:
     """Numbers the hook's code reads from its globals, and each jitted helper it calls.
 
-    A constant or a helper imported from another module (``soft_front`` calls
-    ``rail_load_path``'s ``damper_engagement``, which reads ``DAMPER_ENGAGE_M``) is
+    A constant or a helper imported from another module (``soft_front`` reads
+    ``rail_load_path``'s ``DAMPER_ENGAGE_M`` and calls its ``damper_engagement``) is
     frozen into the compiled kernel, but it is not in the hook's own source: without
     the constant's value and the helper's module source in the digest, changing either
     would load a stale kernel.
