@@ -214,3 +214,42 @@ def test_a_changed_imported_helper_changes_the_module(tmp_path, monkeypatch):
     assert kernel_cache.generated_source(model)[0] != before
     monkeypatch.undo()
     assert kernel_cache.generated_source(model)[0] == before
+
+
+def test_a_helper_without_readable_source_compiles_in_memory_only(tmp_path, monkeypatch):
+    """A hook in a file that calls a helper made by exec: the helper's changes could not
+    be detected, so the kernel is not cached on disk (as for a hook without a file)."""
+    monkeypatch.setenv(kernel_cache.CACHE_ENV, str(tmp_path / "cache"))
+    mod = tmp_path / "hook_calling_helper.py"
+    mod.write_text(
+        "import numba\n\nhelper = None\n\n\n@numba.njit(cache=True)\n"
+        "def hook(fs, fd, x, v, h, ho, p, po, commit):\n"
+        "    return helper(fs), fd\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    module = __import__(mod.stem)
+    namespace: dict = {"numba": numba}
+    exec("@numba.njit\ndef helper(f):\n    return 0.5 * f\n", namespace)
+    module.helper = namespace["helper"]
+
+    class HelpedFront(Extension):
+        name = "test_helped_front"
+        meaning = "the front spring is half as stiff, by a helper (a test mechanism)"
+        phase = "loading"
+        order = 99
+        parameters = ()
+        front_hook = module.hook
+
+    register(HelpedFront)
+    try:
+        model = CrashModel(Vehicle(375.0, 1125.0, 15.6), (HelpedFront.name,))
+        assert kernel_cache._constants_of(module.hook) is None
+        assert not kernel_cache.generated_source(model)[2]
+        grid = TimeGrid(0.0, 1e-4, 1201)
+        half = model.simulate(BASE[None, :], grid)["a2"]
+        softer = BASE * np.array([0.5, 1.0, 1.0, 1.0])
+        plain = CrashModel(Vehicle(375.0, 1125.0, 15.6)).simulate(softer[None, :], grid)["a2"]
+        np.testing.assert_allclose(half, plain, rtol=1e-6, atol=1e-6 * np.abs(plain).max())
+        assert not list((tmp_path / "cache" / "kernels").glob("rk4_*.py"))
+    finally:
+        unregister(HelpedFront.name)

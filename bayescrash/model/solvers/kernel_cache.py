@@ -74,14 +74,15 @@ def _source_of(hook) -> str | None:
         return None
 
 
-def _constants_of(hook, seen: set | None = None) -> str:
+def _constants_of(hook, seen: set | None = None) -> str | None:
     """Numbers the hook's code reads from its globals, and each jitted helper it calls.
 
     A constant or a helper imported from another module (``soft_front`` reads
     ``rail_load_path``'s ``DAMPER_ENGAGE_M`` and calls its ``damper_engagement``) is
     frozen into the compiled kernel, but it is not in the hook's own source: without
     the constant's value and the helper's module source in the digest, changing either
-    would load a stale kernel.
+    would load a stale kernel. None when a helper's source cannot be read (one made by
+    ``exec``): its changes could not be detected, so the kernel must not be cached.
     """
     func = getattr(hook, "py_func", hook)
     seen = set() if seen is None else seen
@@ -94,8 +95,10 @@ def _constants_of(hook, seen: set | None = None) -> str:
         if isinstance(value, (bool, int, float)):
             parts.append(f"{name}={value!r}")
         elif hasattr(value, "py_func"):  # a jitted helper: its source and constants too
-            parts.append(f"{name}:{_source_of(value)}")
-            parts.append(_constants_of(value, seen))
+            source, constants = _source_of(value), _constants_of(value, seen)
+            if source is None or constants is None:
+                return None
+            parts += [f"{name}:{source}", constants]
     return ";".join(p for p in parts if p)
 
 
@@ -126,8 +129,9 @@ def generated_source(model) -> tuple[str, dict[str, object], bool]:
     hooks : dict
         Global name -> hook dispatcher, set in the module before it runs.
     cacheable : bool
-        False when a hook's source file cannot be read (its changes could not be
-        detected, so the kernel is compiled in memory only).
+        False when the source file of a hook, or of a jitted helper it calls, cannot be
+        read (its changes could not be detected, so the kernel is compiled in memory
+        only).
     """
     hooks: dict[str, object] = {}
     laws: dict[str, list] = {which: [] for which in FORCE_HOOKS}
@@ -141,8 +145,9 @@ def generated_source(model) -> tuple[str, dict[str, object], bool]:
             glob = f"_{_element(which)}_{i}_{ext.name}"
             hooks[glob] = hook
             laws[which].append((glob, h_off, p_off))
-            source = _source_of(hook)
-            sources.append(None if source is None else source + "\0" + _constants_of(hook))
+            source, constants = _source_of(hook), _constants_of(hook)
+            known = source is not None and constants is not None
+            sources.append(source + "\0" + constants if known else None)
         h_off += ext.n_history
         p_off += len(ext.parameters)
     digest = hashlib.sha256(
