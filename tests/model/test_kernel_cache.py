@@ -133,18 +133,24 @@ def test_hook_without_readable_source_compiles_in_memory_only(tmp_path, monkeypa
         parameters = ()
         front_hook = namespace["hook"]
 
-    register(HalfFront)
+    _check_half_front_compiled_in_memory(HalfFront, tmp_path / "cache")
+
+
+def _check_half_front_compiled_in_memory(extension: type, cache) -> None:
+    """Registered, ``extension`` (a front spring half as stiff) computes the paper's
+    model with k1 halved, and its kernel leaves no module in ``cache``."""
+    register(extension)
     try:
-        model = CrashModel(Vehicle(375.0, 1125.0, 15.6), (HalfFront.name,))
+        model = CrashModel(Vehicle(375.0, 1125.0, 15.6), (extension.name,))
         assert not kernel_cache.generated_source(model)[2]
         grid = TimeGrid(0.0, 1e-4, 1201)
         half = model.simulate(BASE[None, :], grid)["a2"]
         softer = BASE * np.array([0.5, 1.0, 1.0, 1.0])
         plain = CrashModel(Vehicle(375.0, 1125.0, 15.6)).simulate(softer[None, :], grid)["a2"]
         np.testing.assert_allclose(half, plain, rtol=1e-6, atol=1e-6 * np.abs(plain).max())
-        assert not list((tmp_path / "cache" / "kernels").glob("rk4_*.py"))
+        assert not list((cache / "kernels").glob("rk4_*.py"))
     finally:
-        unregister(HalfFront.name)
+        unregister(extension.name)
 
 
 def test_a_changed_hook_source_gets_its_own_module(tmp_path, monkeypatch):
@@ -240,16 +246,5 @@ def test_a_helper_without_readable_source_compiles_in_memory_only(tmp_path, monk
         parameters = ()
         front_hook = module.hook
 
-    register(HelpedFront)
-    try:
-        model = CrashModel(Vehicle(375.0, 1125.0, 15.6), (HelpedFront.name,))
-        assert kernel_cache._constants_of(module.hook) is None
-        assert not kernel_cache.generated_source(model)[2]
-        grid = TimeGrid(0.0, 1e-4, 1201)
-        half = model.simulate(BASE[None, :], grid)["a2"]
-        softer = BASE * np.array([0.5, 1.0, 1.0, 1.0])
-        plain = CrashModel(Vehicle(375.0, 1125.0, 15.6)).simulate(softer[None, :], grid)["a2"]
-        np.testing.assert_allclose(half, plain, rtol=1e-6, atol=1e-6 * np.abs(plain).max())
-        assert not list((tmp_path / "cache" / "kernels").glob("rk4_*.py"))
-    finally:
-        unregister(HelpedFront.name)
+    assert kernel_cache._constants_of(module.hook) is None
+    _check_half_front_compiled_in_memory(HelpedFront, tmp_path / "cache")
