@@ -14,9 +14,11 @@ It also prints each filter's gain and group delay at 10, 30 and 60 Hz (the band 
 survives CFC60): where the gain is 1, a filter is a pure delay there, which the
 accelerations cannot tell from a time offset.
 
-    python benchmarks/butterworth_filters.py [--set DIR] [--out DIR] [--jobs N]
+    python benchmarks/butterworth_filters.py [--set DIR] [--out DIR] [--jobs N] [--contact-bound]
 
-Results: ``benchmarks/results/decision/butterworth_dev.json`` (the study's summary).
+Results: ``benchmarks/results/decision/butterworth_dev.json`` (the study's summary;
+``butterworth_dev_contact_bound.json`` with ``--contact-bound``, which bounds first
+contact by each recording's departure from its pre-contact noise).
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from scipy import signal
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_SET = ROOT / "data" / "truth-dev" / "concealed"
-RESULT = ROOT / "benchmarks" / "results" / "decision" / "butterworth_dev.json"
+RESULTS = ROOT / "benchmarks" / "results" / "decision"
 #: (order, cut-off Hz) of the causal Butterworth designs applied.
 FILTERS = ((2, 100.0), (4, 150.0))
 #: Frequencies (Hz) at which gain and group delay are reported.
@@ -90,8 +92,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--set", type=Path, default=DEFAULT_SET, help="truthsim concealed set")
     parser.add_argument("--out", type=Path, default=ROOT / "reports" / "butterworth")
     parser.add_argument("--jobs", type=int, default=2)
-    parser.add_argument("--result", type=Path, default=RESULT)
+    parser.add_argument("--contact-bound", action="store_true", help="diagnose with the bound")
+    parser.add_argument("--result", type=Path, default=None, help="result file (see above)")
     args = parser.parse_args(argv)
+    suffix = "_contact_bound" if args.contact_bound else ""
+    args.result = args.result or RESULTS / f"butterworth_dev{suffix}.json"
     if not args.set.is_dir():
         print(f"no such set: {args.set} (python -m truthsim.make_sets --set concealed "
               "--seed 77 --out data/truth-dev/concealed)", file=sys.stderr)  # fmt: skip
@@ -103,15 +108,18 @@ def main(argv: list[str] | None = None) -> int:
     shutil.rmtree(recordings, ignore_errors=True)
     names = write_filtered_set(args.set, recordings)
     print(f"{len(names)} filtered recordings in {recordings}")
-    study = args.out / "study"
+    study = args.out / f"study{suffix}"
     cmd = [sys.executable, "-m", "bayescrash.study", "concealed", str(recordings),
            "--short-final", "--jobs", str(args.jobs), "--out", str(study)]  # fmt: skip
+    if args.contact_bound:
+        cmd.append("--contact-bound")
     subprocess.run(cmd, check=True)
     summary = json.loads((study / "summary.json").read_text())
     rows = [json.loads(line) for line in (study / "diagnoses.jsonl").read_text().splitlines()]
     result = {
-        "generated_by": f"python benchmarks/butterworth_filters.py --set {args.set}, "
-        f"{datetime.date.today().isoformat()}",
+        "generated_by": f"python benchmarks/butterworth_filters.py --set {args.set}"
+        f"{' --contact-bound' if args.contact_bound else ''}, {datetime.date.today().isoformat()}",
+        "mode": summary["mode"],
         "filters": {f"order {o} at {c:g} Hz": filter_response(o, c, 1.0e4) for o, c in FILTERS},
         "top1_accuracy": summary["top1_accuracy"],
         "n_recordings": summary["n_recordings"],

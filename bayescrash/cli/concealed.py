@@ -41,6 +41,12 @@ def add_options(group) -> None:
         "accelerometer) or on the primary accelerometer only (faster, sees less)",
     )
     group.add_argument(
+        "--contact-bound",
+        action="store_true",
+        help="bound first contact by when each recording leaves its pre-contact noise, "
+        "plus 1 ms, as diagnose --contact-bound does (off by default, as there)",
+    )
+    group.add_argument(
         "--short-final",
         action="store_true",
         help="sample each reported model with the short scoring run (750 steps) instead of "
@@ -82,6 +88,7 @@ def execute(args, parser=None) -> int:
         pairs=not args.first_step_only,
         posterior=SCORING_SETTINGS if (args.first_step_only or args.short_final) else None,
         channels=args.channels,
+        contact_bound=args.contact_bound,
     )
     from bayescrash.report.concealed import write_concealed_report
 

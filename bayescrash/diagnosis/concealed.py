@@ -48,9 +48,9 @@ def mapped_channels(path: str | Path) -> list[str] | None:
     return chosen or None
 
 
-def _diagnose_one(args: tuple[str, int, bool, SamplerSettings | None, str]) -> dict:
+def _diagnose_one(args: tuple[str, int, bool, SamplerSettings | None, str, bool]) -> dict:
     """Diagnose one recording (runs in a worker process); returns a flat result."""
-    path, seed, pairs, posterior, selection = args
+    path, seed, pairs, posterior, selection, contact_bound = args
     import warnings
 
     from bayescrash.diagnosis.run import diagnose_recording
@@ -61,7 +61,9 @@ def _diagnose_one(args: tuple[str, int, bool, SamplerSettings | None, str]) -> d
     try:
         channels = mapped_channels(path) if selection == "all" else None
         caps = {} if posterior is None else {"posterior": posterior}
-        result = diagnose_recording(path, channels=channels, seed=seed, pairs=pairs, **caps)
+        result = diagnose_recording(
+            path, channels=channels, seed=seed, pairs=pairs, contact_bound=contact_bound, **caps
+        )
     except Exception as exc:  # one failed recording is scored as a miss; the rest go on
         summary = {"verdict": "error", "mechanisms": [], "candidates": [],
                    "error": f"{type(exc).__name__}: {exc}"}  # fmt: skip
@@ -227,13 +229,15 @@ def run_concealed(
     pairs: bool = True,
     posterior: SamplerSettings | None = None,
     channels: str = "all",
+    contact_bound: bool = False,
 ) -> dict:
     """Diagnose every scorable recording in ``data_dir``; write the scores into ``out_dir``.
 
-    ``pairs`` and ``posterior`` are passed to
+    ``pairs``, ``posterior`` and ``contact_bound`` are passed to
     :func:`~bayescrash.diagnosis.run.diagnose_recording` (the second step; the caps of
     the reported model's run: None for the default long ones, ``--short-final`` passes
-    the scoring caps).
+    the scoring caps; first contact bounded by the recording's departure from its
+    pre-contact noise).
     ``channels`` is one of :data:`CHANNEL_SELECTIONS`: ``"all"`` diagnoses each
     recording on every accelerometer its sidecar maps to a mass
     (:func:`mapped_channels`), ``"primary"`` on its primary accelerometer only.
@@ -257,7 +261,7 @@ def run_concealed(
         raise BayescrashInputError(
             f"channels must be one of {', '.join(CHANNEL_SELECTIONS)}, got {channels!r}"
         )
-    tasks = [(str(p), seed, pairs, posterior, channels) for p in paths]
+    tasks = [(str(p), seed, pairs, posterior, channels, contact_bound) for p in paths]
     start = time.perf_counter()
     out_dir.mkdir(parents=True, exist_ok=True)
     log = out_dir / "diagnoses.jsonl"  # one line per finished recording, as they finish
@@ -275,6 +279,7 @@ def run_concealed(
             else f", reported posteriors capped at {posterior.max_steps} steps"
         )
         + (", every mapped accelerometer" if channels == "all" else ", primary accelerometer")
+        + (", first contact bounded" if contact_bound else "")
     )
     return write_scores(
         results, data_dir, out_dir, {"wall_s": time.perf_counter() - start, "mode": mode}

@@ -74,3 +74,22 @@ def test_every_exception_lives_in_errors():
                 if any(b.endswith(("Error", "Exception", "Warning")) for b in bases):
                     bad.append(f"{path.relative_to(root)}:{node.name}")
     assert bad == []
+
+
+@pytest.mark.parametrize("argv", [["study", "concealed"], ["concealed"]])
+def test_concealed_passes_the_contact_bound_on(argv, tmp_path, monkeypatch, capsys):
+    """``--contact-bound`` reaches the study runner from both ways in; off without it."""
+    import bayescrash.diagnosis.concealed as concealed
+    from bayescrash.errors import BayescrashInputError
+
+    seen = []
+
+    def capture(*args, **kwargs):
+        seen.append(kwargs["contact_bound"])
+        raise BayescrashInputError("captured")
+
+    monkeypatch.setattr(concealed, "run_concealed", capture)
+    out = ["--out", str(tmp_path / "out")]
+    assert main([*argv, str(tmp_path), "--contact-bound", *out]) == 2
+    assert main([*argv, str(tmp_path), *out]) == 2
+    assert seen == [True, False] and "captured" in capsys.readouterr().err

@@ -107,7 +107,9 @@ def test_a_failed_diagnosis_is_a_listed_miss(set_dir, monkeypatch):
         raise RuntimeError("no finite start")
 
     monkeypatch.setattr(run, "diagnose_recording", broken)
-    failed = concealed._diagnose_one((str(set_dir / "ts_cs.csv"), 0, False, False, "primary"))
+    failed = concealed._diagnose_one(
+        (str(set_dir / "ts_cs.csv"), 0, False, False, "primary", False)
+    )
     assert failed["summary"]["verdict"] == "error"
     ok = {"name": "old_pu", "summary": _summary("plastic_unloading", ["plastic_unloading"])}
     s = score([ok, failed], set_dir)
@@ -144,3 +146,26 @@ def test_run_concealed_rejects_an_unknown_channel_selection(set_dir, tmp_path):
     _write_csv(set_dir, "ts_cs", {"body": "m2"})
     with pytest.raises(BayescrashInputError, match="channels must be one of"):
         run_concealed(set_dir, tmp_path / "out", 0, 1, None, channels="both")
+
+
+def test_the_contact_bound_reaches_every_diagnosis(set_dir, tmp_path, monkeypatch):
+    """``run_concealed(contact_bound=True)`` diagnoses each recording with the bound,
+    and the study's mode says so; without it, each without."""
+    import bayescrash.diagnosis.run as run
+    from bayescrash.diagnosis.concealed import run_concealed
+
+    seen = []
+
+    def record(path, **kwargs):
+        seen.append(kwargs["contact_bound"])
+        raise RuntimeError("not diagnosed in this test")
+
+    monkeypatch.setattr(run, "diagnose_recording", record)
+    _write_csv(set_dir, "ts_cs", {"body": "m2"})
+    _write_csv(set_dir, "ts_none", "m2")
+    bounded = run_concealed(set_dir, tmp_path / "a", 0, 1, None, contact_bound=True)
+    n = len(seen)
+    assert n == 2 and all(seen) and bounded["mode"].endswith(", first contact bounded")
+    free = run_concealed(set_dir, tmp_path / "b", 0, 1, None)
+    assert len(seen) == 2 * n and not any(seen[n:])
+    assert "bounded" not in free["mode"]
