@@ -50,11 +50,12 @@ N_DRAWS = 1000  # posterior draws propagated per recording
 DT_S = 1e-4
 
 
-def predict_one(path: str, channels: list[str] | None = None) -> dict:
+def predict_one(path: str, channels: list[str] | None = None, contact_bound: bool = False) -> dict:
     """Diagnose one recording and return its verdict and the five predictive quantiles.
 
     ``channels`` as the diagnosis takes them (default: the recording's primary channel);
-    the first one is the sensor the at-sensor quantities are scored at.
+    the first one is the sensor the at-sensor quantities are scored at. ``contact_bound``
+    as ``diagnose --contact-bound``.
     """
     from bayescrash.diagnosis.run import barrier_force, diagnose_recording
     from bayescrash.propagation.propagate import propagate
@@ -62,7 +63,7 @@ def predict_one(path: str, channels: list[str] | None = None) -> dict:
 
     warnings.simplefilter("ignore")
     start = time.perf_counter()
-    d = diagnose_recording(path, channels=channels, seed=0)
+    d = diagnose_recording(path, channels=channels, seed=0, contact_bound=contact_bound)
     fit = d.ranking.final
     lik = fit.likelihood
     draws = fit.theta_draws if fit.theta_draws is not None else fit.theta_map[None, :]
@@ -177,6 +178,11 @@ def main(argv: list[str] | None = None) -> int:
         "scored at the sensor); default the recording's primary channel",
     )
     parser.add_argument(
+        "--contact-bound",
+        action="store_true",
+        help="diagnose with first contact bounded (diagnose --contact-bound)",
+    )
+    parser.add_argument(
         "--fresh",
         action="store_true",
         help="forget the cases scored before (OUT.cases.jsonl)",
@@ -202,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{len(paths) - len(todo)} cases already scored in {parts}", file=sys.stderr)
     parts.parent.mkdir(parents=True, exist_ok=True)
     with ProcessPoolExecutor(args.jobs) as pool:
-        futures = [pool.submit(predict_one, str(p), args.channel) for p in todo]
+        futures = [pool.submit(predict_one, str(p), args.channel, args.contact_bound) for p in todo]
         for k, fut in enumerate(as_completed(futures), 1):
             row = fut.result()
             with parts.open("a") as fh:
@@ -214,6 +220,7 @@ def main(argv: list[str] | None = None) -> int:
     result = {
         "generated_by": f"python benchmarks/truth_coverage.py {args.set_dir} "
         + "".join(f"--channel {c} " for c in args.channel or ())
+        + ("--contact-bound " if args.contact_bound else "")
         + f"({time.strftime('%Y-%m-%d')}, seed 0, default diagnosis)",
         **score(rows, args.set_dir),
         "at_sensor": {
