@@ -82,7 +82,8 @@ def build_parser() -> argparse.ArgumentParser:
         "pre-contact noise, plus 1 ms: a car cannot decelerate before it touches the "
         "barrier. Off by default: the offset is the model's stand-in for the slow onset "
         "of a real front, and bounding it worsened the predicted barrier force on "
-        "simulated realistic cars (median peak error 9%% -> 24%%)",
+        "simulated realistic cars (median peak error 9%% -> 24%%; 8.8%% -> 14.2%% since "
+        "the soft front, while the crush coverage rose)",
     )
     parser.add_argument("--no-report", action="store_true", help="write only diagnosis.json")
     return parser
