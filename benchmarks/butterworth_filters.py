@@ -43,6 +43,8 @@ FILTERS = ((2, 100.0), (4, 150.0))
 #: Frequencies (Hz) at which gain and group delay are reported.
 BAND_HZ = (10.0, 30.0, 60.0)
 REST_S = 0.005
+#: Sample rate (Hz) at which the designs' gain and delay are reported (truthsim's).
+REPORT_FS_HZ = 1.0e4
 
 
 def filter_response(order: int, cutoff_hz: float, fs: float) -> dict:
@@ -101,9 +103,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"no such set: {args.set} (python -m truthsim.make_sets --set concealed "
               "--seed 77 --out data/truth-dev/concealed)", file=sys.stderr)  # fmt: skip
         return 2
-    for order, cutoff in FILTERS:
-        print(f"Butterworth order {order} at {cutoff:g} Hz, at {BAND_HZ} Hz:",
-              filter_response(order, cutoff, 1.0e4))  # fmt: skip
+    responses = {f"order {o} at {c:g} Hz": filter_response(o, c, REPORT_FS_HZ) for o, c in FILTERS}
+    for label, response in responses.items():
+        print(f"Butterworth {label}, at {BAND_HZ} Hz:", response)
     recordings = args.out / "recordings"
     shutil.rmtree(recordings, ignore_errors=True)
     names = write_filtered_set(args.set, recordings)
@@ -120,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
         "generated_by": f"python benchmarks/butterworth_filters.py --set {args.set}"
         f"{' --contact-bound' if args.contact_bound else ''}, {datetime.date.today().isoformat()}",
         "mode": summary["mode"],
-        "filters": {f"order {o} at {c:g} Hz": filter_response(o, c, 1.0e4) for o, c in FILTERS},
+        "filters": responses,
         "top1_accuracy": summary["top1_accuracy"],
         "n_recordings": summary["n_recordings"],
         "confusion": summary["confusion"],
