@@ -221,6 +221,7 @@ def main(argv: list[str] | None = None) -> int:
         "generated_by": f"python benchmarks/truth_coverage.py {args.set_dir} "
         + "".join(f"--channel {c} " for c in args.channel or ())
         + ("--contact-bound " if args.contact_bound else "")
+        + (f"--limit {args.limit} " if args.limit else "")
         + f"({time.strftime('%Y-%m-%d')}, seed 0, default diagnosis)",
         **score(rows, args.set_dir),
         "at_sensor": {
