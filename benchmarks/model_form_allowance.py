@@ -28,10 +28,17 @@ configuration).
 the bundled corrections, on another set (the report set ``data/truth/calibration``),
 by configuration.
 
+``compare``: the bundled symmetric correction (one amount for both sides,
+``model_form.conformal_correction``) against per-side corrections (``per_side``: each
+side at half the miss rate, so an interval that errs one way is moved as well as
+widened), fitted on some rows and scored on others (the development sets cross-fitted,
+seed 77 -> 78 and back). Tried and not adopted: docs/calibration.md#model-form-allowance.
+
     OPENBLAS_NUM_THREADS=1 python benchmarks/model_form_allowance.py run SET_DIR --out F.jsonl
         [--channel body:m2 --channel engine:m1] [--jobs 2] [--limit N]
     python benchmarks/model_form_allowance.py fit F.jsonl [G.jsonl ...] [--source TEXT]
     python benchmarks/model_form_allowance.py score F.jsonl [G.jsonl ...]
+    python benchmarks/model_form_allowance.py compare --fit F.jsonl ... --on G.jsonl ... [--out J]
 """
 
 from __future__ import annotations
@@ -39,6 +46,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
+import math
 import sys
 import time
 import warnings
@@ -60,7 +68,9 @@ SENSOR_TRUTH = {
     "olc_mps2": "olc_mps2",
     "time_zero_velocity_s": "time_zero_velocity_recording_clock_s",
 }
-QUANTITIES = BARRIER_QUANTITIES + tuple(MODEL_TRUTH) + tuple(f"at_sensor.{m}" for m in SENSOR_TRUTH)
+#: Predictions of the model alone (not at a sensor).
+MODEL_QUANTITIES = BARRIER_QUANTITIES + tuple(MODEL_TRUTH)
+QUANTITIES = MODEL_QUANTITIES + tuple(f"at_sensor.{m}" for m in SENSOR_TRUTH)
 
 
 def run_one(path: str, channels: list[str] | None) -> dict:
@@ -203,6 +213,119 @@ def cmd_score(args) -> int:
     return 0
 
 
+def per_side(lo: np.ndarray, hi: np.ndarray, y: np.ndarray, coverage: float) -> tuple[float, float]:
+    """Per-side split-conformal corrections ``(a, b)`` of intervals ``[lo, hi]``, shape (n,).
+
+    ``a`` is the ``ceil((n + 1) (1 + coverage) / 2)``-th smallest of ``lo - y``, ``b``
+    the same of ``y - hi``: each side misses at most half of ``1 - coverage`` (the
+    single-sided split-conformal argument; the two by a union bound), so
+    ``[lo - a, hi + b]`` covers with probability at least ``coverage``. One side may be
+    negative (the interval moves); when ``a + b < 0`` both are raised by
+    ``-(a + b) / 2``, so the interval never narrows in all (a superset: the guarantee
+    holds). ``(inf, inf)`` with fewer than 19 cases at 90%.
+    """
+    k = math.ceil((y.size + 1) * (1.0 + coverage) / 2.0)
+    if k > y.size:
+        return math.inf, math.inf
+    a, b = float(np.sort(lo - y)[k - 1]), float(np.sort(y - hi)[k - 1])
+    if a + b < 0.0:
+        a, b = a - (a + b) / 2.0, b - (a + b) / 2.0
+    return a, b
+
+
+def _corrected(q: str, sides: tuple[float, float], r: dict) -> tuple[float, float]:
+    """Row ``r``'s interval of ``q`` corrected by ``sides`` on the quantity's scale."""
+    from bayescrash.propagation.model_form import SCALES
+
+    fwd, inv = SCALES[q]
+    lo = float(inv(fwd(r[q]["q05"]) - sides[0]))
+    hi = float(inv(fwd(r[q]["q95"]) + sides[1]))
+    return (max(lo, 0.0) if fwd is not np.log else lo), hi
+
+
+def cmd_compare(args) -> int:
+    """Symmetric against per-side corrections: fitted on ``--fit`` rows, scored on ``--on``."""
+    from bayescrash.propagation.model_form import (
+        SCALES,
+        TARGET_COVERAGE,
+        allowance_key,
+        conformal_correction,
+    )
+
+    def symmetric(lo, hi, y):
+        c = max(conformal_correction(lo, hi, y, TARGET_COVERAGE), 0.0)
+        return c, c
+
+    methods = {"symmetric": symmetric,
+               "per_side": lambda lo, hi, y: per_side(lo, hi, y, TARGET_COVERAGE)}  # fmt: skip
+    fit_rows, test_rows = read_rows(args.fit), read_rows(args.on)
+    result = {}
+    for q in QUANTITIES:
+        fwd = SCALES[q][0]
+        test_groups = _groups(test_rows, q)
+        for key, sel in _groups(fit_rows, q).items():
+            if key not in test_groups:
+                continue
+            lo, hi, y = (fwd(np.array([r[q][k] for r in sel])) for k in ("q05", "q95", "truth"))
+            entry = {"n_fit": len(sel), "n_scored": len(test_groups[key])}
+            for name, method in methods.items():
+                sides = method(lo, hi, y)
+                if not all(np.isfinite(sides)):
+                    entry[name] = None
+                    continue
+                iv = [(_corrected(q, sides, r), r[q]["truth"]) for r in test_groups[key]]
+                entry[name] = {
+                    "lower": float(sides[0]), "upper": float(sides[1]),
+                    "coverage": float(np.mean([a <= t <= b for (a, b), t in iv])),
+                    "median_width": float(np.median([b - a for (a, b), _ in iv])),
+                }  # fmt: skip
+            result[f"{q}/{key}"] = entry
+            line = f"{q:34s} {key:36s} n={len(sel):3d}/{len(test_groups[key]):3d}"
+            for name in methods:
+                e = entry[name]
+                line += f" | {name} -" if e is None else (
+                    f" | {name} {e['coverage']:4.0%} width {e['median_width']:.4g}")  # fmt: skip
+            print(line)
+    both = [e for e in result.values() if e["symmetric"] and e["per_side"]]
+    summary = {
+        name: {
+            "mean_coverage": float(np.mean([e[name]["coverage"] for e in both])),
+            "min_coverage": float(np.min([e[name]["coverage"] for e in both])),
+            "entries_below_85pct": int(sum(e[name]["coverage"] < 0.85 for e in both)),
+        }
+        for name in methods
+    }
+    real = {}
+    for path in args.diagnosis or ():
+        # a real test's intervals under both forms (the truth there is what the test
+        # measured, e.g. the DPD crush, which the fit may not have used)
+        d = json.loads(Path(path).read_text())
+        configuration = d["predicted"]["model_form"]["barrier_force_peak_N"]["key"]
+        row = {"configuration": configuration, "mechanisms": d["mechanisms"],
+               **{q: d["predicted"]["spreads"][q] for q in MODEL_QUANTITIES}}  # fmt: skip
+        real[path] = {}
+        for q in MODEL_QUANTITIES:
+            fwd = SCALES[q][0]
+            key = allowance_key(q, configuration, d["mechanisms"])
+            sel = _groups(fit_rows, q).get(key, [])
+            lo, hi, y = (fwd(np.array([r[q][k] for r in sel])) for k in ("q05", "q95", "truth"))
+            forms = {name: list(_corrected(q, method(lo, hi, y), row))
+                     for name, method in methods.items()}  # fmt: skip
+            real[path][q] = {"posterior": [row[q]["q05"], row[q]["q95"]], **forms}
+            print(f"{path}: {q} posterior [{row[q]['q05']:.4g}, {row[q]['q95']:.4g}]"
+                  + "".join(f"; {name} [{a:.4g}, {b:.4g}]" for name, (a, b) in
+                            ((n, real[path][q][n]) for n in methods)))  # fmt: skip
+    ratios = [e["per_side"]["median_width"] / e["symmetric"]["median_width"] for e in both
+              if e["symmetric"]["median_width"] > 0]  # fmt: skip
+    summary["median_width_ratio_per_side_to_symmetric"] = float(np.median(ratios))
+    print(json.dumps(summary, indent=1))
+    if args.out:
+        Path(args.out).write_text(json.dumps({"fit": args.fit, "on": args.on,
+                                              "summary": summary, "entries": result,
+                                              "diagnoses": real}, indent=1) + "\n")  # fmt: skip
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -218,8 +341,20 @@ def main(argv: list[str] | None = None) -> int:
     s = sub.add_parser("score", help="coverage on another set")
     s.add_argument("files", nargs="+")
     s.add_argument("--out", default=None)
+    c = sub.add_parser("compare", help="the symmetric correction against per-side ones, fitted "
+                       "on some rows and scored on others (development sets only)")  # fmt: skip
+    c.add_argument("--fit", nargs="+", required=True)
+    c.add_argument("--on", nargs="+", required=True)
+    c.add_argument(
+        "--diagnosis",
+        nargs="*",
+        default=None,
+        help="diagnosis.json of a real test: its intervals under both forms",
+    )
+    c.add_argument("--out", default=None)
     args = p.parse_args(argv)
-    return {"run": cmd_run, "fit": cmd_fit, "score": cmd_score}[args.cmd](args)
+    commands = {"run": cmd_run, "fit": cmd_fit, "score": cmd_score, "compare": cmd_compare}
+    return commands[args.cmd](args)
 
 
 if __name__ == "__main__":
