@@ -623,9 +623,48 @@ def explain(d: Diagnosis) -> str:
                 {r["extension"]: r["delta_log_evidence"] for r in d.ranking.candidate_table()},
             ),
             *front_force_caveat(d.predicted),
+            *bound_caveat(final),
             *second_name_caveat(d.ranking),
         ]
     )
+
+
+#: Share of a parameter's physical range (``ParameterSpec.lower`` to ``upper``) within
+#: which the far end of its 90% interval counts as against that bound (bound_caveat).
+BOUND_SHARE = 0.025
+
+
+def bound_caveat(fit: CandidateFit) -> list[str]:
+    """A caution for each extension parameter whose posterior sits against a bound.
+
+    A bound of an extension's parameter is its form's physical range (a bumper system
+    crushes at most 0.4 m at no force, a sensor lags at most 5 ms). A 90% interval that
+    reaches within :data:`BOUND_SHARE` of the range from a bound that is not the
+    parameter's neutral value says the data ask for more than the form can physically
+    be: the form is likely standing in for physics it does not describe (on v10146's
+    compartment channel alone, a soft front of 383 mm [359, 398] holds the permanent
+    crush that plastic unloading holds once the engine channel is fitted;
+    docs/diagnosis.md#the-verdicts-cautions). Bounds at the neutral value (no effect)
+    are not cautioned: a posterior there says the effect is small.
+    """
+    names = fit.space.names[: fit.likelihood.n_model]
+    draws = fit.theta_draws if fit.theta_draws is not None else fit.theta_map[None, :]
+    out = []
+    for j in range(4, len(names)):
+        spec = fit.space.specs[j]
+        q05, q95 = np.quantile(draws[:, j], [0.05, 0.95])
+        slack = BOUND_SHARE * (spec.upper - spec.lower)
+        for side, bound, end in (("upper", spec.upper, q95), ("lower", spec.lower, q05)):
+            if bound == spec.neutral or abs(end - bound) > slack:
+                continue
+            out.append(
+                f"Caution: {spec.name} ({spec.meaning}) sits against its {side} bound of "
+                f"{bound:g} {spec.unit} (90% interval [{q05:.3g}, {q95:.3g}]): the data "
+                "ask for more than this form can physically give, so it may stand in for "
+                "physics it does not describe; read its predictions, and the crush it keeps, "
+                "with care (docs/diagnosis.md#the-verdicts-cautions)."
+            )
+    return out
 
 
 def second_name_caveat(ranking: Ranking) -> list[str]:
