@@ -1,0 +1,96 @@
+"""How often the verdict's bound caution fires, and on which cars, from concealed studies.
+
+``bayescrash.diagnosis.run.bound_caveat`` cautions when an extension parameter's 90%
+interval reaches within ``BOUND_SHARE`` of its physical range of a bound that is not
+its neutral value (docs/diagnosis.md#the-verdicts-cautions). This script applies the
+same rule to the final models of one or more concealed-study runs (their
+``diagnoses.jsonl``: each car's ``extended.parameters`` with ``q05`` and ``q95``, and
+its truth beside the recording) and prints, per run, the cars it would caution, their
+truth and verdict, so the rate on cars whose verdict is right and wrong can be read.
+
+Development runs only (never a report set)::
+
+    python -m bayescrash.study concealed data/truth-dev/concealed --short-final --out A
+    python benchmarks/bound_cautions.py A/diagnoses.jsonl --set data/truth-dev/concealed
+        [--out benchmarks/results/decision/bound_cautions_dev.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import sys
+from pathlib import Path
+
+
+def cautions(summary: dict) -> list[dict]:
+    """The parameters of a diagnosis' final model against a non-neutral bound."""
+    from bayescrash.diagnosis.run import BOUND_SHARE
+    from bayescrash.model.physics import get_extension
+
+    specs = {p.name: p for e in summary["extensions"] for p in get_extension(e).parameters}
+    out = []
+    for name, stats in summary["extended"]["parameters"].items():
+        spec = specs[name]
+        slack = BOUND_SHARE * (spec.upper - spec.lower)
+        for side, bound, end in (("upper", spec.upper, stats["q95"]),
+                                 ("lower", spec.lower, stats["q05"])):  # fmt: skip
+            if bound != spec.neutral and abs(end - bound) <= slack:
+                out.append({"parameter": name, "side": side, "bound": bound,
+                            "q05": stats["q05"], "q95": stats["q95"]})  # fmt: skip
+    return out
+
+
+def truth_of(set_dir: Path, name: str) -> list[str]:
+    """The mechanisms hidden in a case (truthsim's list, or data/concealed's one name)."""
+    t = json.loads((set_dir / f"{name}.truth.json").read_text())
+    found = t.get("mechanisms", t.get("mechanism", []))
+    found = [found] if isinstance(found, str) else list(found)
+    return [m for m in found if m != "none"]
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("runs", nargs="+", type=Path, help="diagnoses.jsonl of concealed studies")
+    p.add_argument("--set", type=Path, required=True, action="append",
+                   help="the recordings of each run, in the same order")  # fmt: skip
+    p.add_argument("--out", type=Path, default=None)
+    args = p.parse_args(argv)
+    if len(args.set) != len(args.runs):
+        p.error("give one --set per run")
+    result = {"generated_by": "python benchmarks/bound_cautions.py "
+              + " ".join(f"{r} --set {s}" for r, s in zip(args.runs, args.set, strict=True))
+              + f" ({datetime.date.today().isoformat()})", "runs": []}  # fmt: skip
+    for run, set_dir in zip(args.runs, args.set, strict=True):
+        rows = [json.loads(line) for line in run.read_text().splitlines() if line.strip()]
+        cars = []
+        for r in rows:
+            s = r["summary"]
+            truth = truth_of(set_dir, r["name"])
+            right = s["verdict"] in truth if truth else s["verdict"] == "none"
+            cars.append({"name": r["name"], "truth": truth, "verdict": s["verdict"],
+                         "mechanisms": s["mechanisms"], "right": right,
+                         "cautions": cautions(s)})  # fmt: skip
+        hit = [c for c in cars if c["cautions"]]
+        print(f"{run}: {len(hit)} of {len(cars)} final models cautioned "
+              f"({sum(c['right'] for c in hit)} of them with the verdict right; "
+              f"{sum(c['right'] for c in cars)} right in all)")  # fmt: skip
+        for c in hit:
+            what = ", ".join(
+                f"{k['parameter']} {k['side']} {k['bound']:g} [{k['q05']:.3g}, {k['q95']:.3g}]"
+                for k in c["cautions"]
+            )
+            print(f"  {c['name']}: truth {'+'.join(c['truth']) or 'none'}, verdict "
+                  f"{'+'.join(c['mechanisms']) or 'none'} ({'right' if c['right'] else 'wrong'}):"
+                  f" {what}")  # fmt: skip
+        result["runs"].append({"run": str(run), "set": str(set_dir), "n": len(cars),
+                               "n_cautioned": len(hit), "cars": cars})  # fmt: skip
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(result, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
