@@ -11,8 +11,8 @@ truth and verdict, so the rate on cars whose verdict is right and wrong can be r
 Development runs only (never a report set)::
 
     python -m bayescrash.study concealed data/truth-dev/concealed --short-final --out A
-    python benchmarks/bound_cautions.py A/diagnoses.jsonl --set data/truth-dev/concealed
-        [--out benchmarks/results/decision/bound_cautions_dev.json]
+    python benchmarks/bound_cautions.py --run A/diagnoses.jsonl data/truth-dev/concealed
+        [--run ...] [--out benchmarks/results/decision/bound_cautions_dev.json]
 """
 
 from __future__ import annotations
@@ -52,17 +52,15 @@ def truth_of(set_dir: Path, name: str) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("runs", nargs="+", type=Path, help="diagnoses.jsonl of concealed studies")
-    p.add_argument("--set", type=Path, required=True, action="append",
-                   help="the recordings of each run, in the same order")  # fmt: skip
+    p.add_argument("--run", nargs=2, action="append", required=True, type=Path,
+                   metavar=("DIAGNOSES_JSONL", "SET_DIR"),
+                   help="a concealed study's diagnoses.jsonl and the cases it scored")  # fmt: skip
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
-    if len(args.set) != len(args.runs):
-        p.error("give one --set per run")
     result = {"generated_by": "python benchmarks/bound_cautions.py "
-              + " ".join(f"{r} --set {s}" for r, s in zip(args.runs, args.set, strict=True))
+              + " ".join(f"--run {r} {s}" for r, s in args.run)
               + f" ({datetime.date.today().isoformat()})", "runs": []}  # fmt: skip
-    for run, set_dir in zip(args.runs, args.set, strict=True):
+    for run, set_dir in args.run:
         rows = [json.loads(line) for line in run.read_text().splitlines() if line.strip()]
         cars = []
         for r in rows:
