@@ -26,20 +26,17 @@ from pathlib import Path
 
 def cautions(summary: dict) -> list[dict]:
     """The parameters of a diagnosis' final model against a non-neutral bound."""
-    from bayescrash.diagnosis.run import BOUND_SHARE
+    from bayescrash.diagnosis.run import bounds_reached
     from bayescrash.model.physics import get_extension
 
     specs = {p.name: p for e in summary["extensions"] for p in get_extension(e).parameters}
-    out = []
-    for name, stats in summary["extended"]["parameters"].items():
-        spec = specs[name]
-        slack = BOUND_SHARE * (spec.upper - spec.lower)
-        for side, bound, end in (("upper", spec.upper, stats["q95"]),
-                                 ("lower", spec.lower, stats["q05"])):  # fmt: skip
-            if bound != spec.neutral and abs(end - bound) <= slack:
-                out.append({"parameter": name, "side": side, "bound": bound,
-                            "q05": stats["q05"], "q95": stats["q95"]})  # fmt: skip
-    return out
+    stats = summary["extended"]["parameters"]
+    names = list(stats)
+    reached = bounds_reached([specs[n] for n in names], [stats[n]["q05"] for n in names],
+                             [stats[n]["q95"] for n in names])  # fmt: skip
+    return [{"parameter": spec.name, "side": side,
+             "bound": spec.upper if side == "upper" else spec.lower, "q05": lo, "q95": hi}
+            for spec, side, lo, hi in reached]  # fmt: skip
 
 
 def truth_of(set_dir: Path, name: str) -> list[str]:

@@ -39,6 +39,7 @@ from bayescrash.inference.rating import ChannelCurves, channel_curves, ratings_j
 from bayescrash.inference.sampler import SamplerSettings, single_threaded_blas
 from bayescrash.inference.summary import SCHEMA_STATS, describe
 from bayescrash.model.physics import (
+    ParameterSpec,
     candidate_names,
     get_extension,
     mechanism_label,
@@ -647,23 +648,42 @@ def bound_caveat(fit: CandidateFit) -> list[str]:
     docs/diagnosis.md#the-verdicts-cautions). Bounds at the neutral value (no effect)
     are not cautioned: a posterior there says the effect is small.
     """
-    names = fit.space.names[: fit.likelihood.n_model]
+    n_model = fit.likelihood.n_model
     draws = fit.theta_draws if fit.theta_draws is not None else fit.theta_map[None, :]
+    q05, q95 = np.quantile(draws[:, 4:n_model], [0.05, 0.95], axis=0)
+    return [
+        f"Caution: {spec.name} ({spec.meaning}) sits against its {side} bound of "
+        f"{spec.upper if side == 'upper' else spec.lower:g} {spec.unit} (90% interval "
+        f"[{lo:.3g}, {hi:.3g}]): the data ask for more than this form can physically give, "
+        "so it may stand in for physics it does not describe; read its predictions, and "
+        "the crush it keeps, with care (docs/diagnosis.md#the-verdicts-cautions)."
+        for spec, side, lo, hi in bounds_reached(fit.space.specs[4:n_model], q05, q95)
+    ]
+
+
+def bounds_reached(
+    specs: Sequence[ParameterSpec], q05: Sequence[float], q95: Sequence[float]
+) -> list[tuple[ParameterSpec, str, float, float]]:
+    """The parameters whose 90% interval ``[q05, q95]`` sits against a non-neutral bound.
+
+    Parameters
+    ----------
+    specs : sequence of ParameterSpec, length p
+    q05, q95 : sequence of float, length p
+        Each parameter's posterior 5% and 95% quantiles.
+
+    Returns
+    -------
+    list of (spec, side, q05, q95)
+        ``side`` is ``"upper"`` or ``"lower"``: the far end of the interval lies within
+        :data:`BOUND_SHARE` of the range from that bound, which is not ``spec.neutral``.
+    """
     out = []
-    for j in range(4, len(names)):
-        spec = fit.space.specs[j]
-        q05, q95 = np.quantile(draws[:, j], [0.05, 0.95])
+    for spec, lo, hi in zip(specs, q05, q95, strict=True):
         slack = BOUND_SHARE * (spec.upper - spec.lower)
-        for side, bound, end in (("upper", spec.upper, q95), ("lower", spec.lower, q05)):
-            if bound == spec.neutral or abs(end - bound) > slack:
-                continue
-            out.append(
-                f"Caution: {spec.name} ({spec.meaning}) sits against its {side} bound of "
-                f"{bound:g} {spec.unit} (90% interval [{q05:.3g}, {q95:.3g}]): the data "
-                "ask for more than this form can physically give, so it may stand in for "
-                "physics it does not describe; read its predictions, and the crush it keeps, "
-                "with care (docs/diagnosis.md#the-verdicts-cautions)."
-            )
+        for side, bound, end in (("upper", spec.upper, hi), ("lower", spec.lower, lo)):
+            if bound != spec.neutral and abs(end - bound) <= slack:
+                out.append((spec, side, float(lo), float(hi)))
     return out
 
 
