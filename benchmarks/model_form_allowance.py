@@ -31,8 +31,9 @@ by configuration.
 ``compare``: the bundled symmetric correction (one amount for both sides,
 ``model_form.conformal_correction``) against per-side corrections (``per_side``: each
 side at half the miss rate, so an interval that errs one way is moved as well as
-widened), fitted on some rows and scored on others (the development sets cross-fitted,
-seed 77 -> 78 and back). Tried and not adopted: docs/calibration.md#model-form-allowance.
+widened), fitted on some rows and scored on others: the development sets cross-fitted
+(seed 77 -> 78 and back) to choose, then the report set once, with v10146's diagnoses
+(``--diagnosis``). Tried and not adopted: docs/calibration.md#model-form-allowance.
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/model_form_allowance.py run SET_DIR --out F.jsonl
         [--channel body:m2 --channel engine:m1] [--jobs 2] [--limit N]
@@ -235,12 +236,9 @@ def per_side(lo: np.ndarray, hi: np.ndarray, y: np.ndarray, coverage: float) -> 
 
 def _corrected(q: str, sides: tuple[float, float], r: dict) -> tuple[float, float]:
     """Row ``r``'s interval of ``q`` corrected by ``sides`` on the quantity's scale."""
-    from bayescrash.propagation.model_form import SCALES
+    from bayescrash.propagation.model_form import corrected_interval
 
-    fwd, inv = SCALES[q]
-    lo = float(inv(fwd(r[q]["q05"]) - sides[0]))
-    hi = float(inv(fwd(r[q]["q95"]) + sides[1]))
-    return (max(lo, 0.0) if fwd is not np.log else lo), hi
+    return corrected_interval(q, r[q]["q05"], r[q]["q95"], *sides)
 
 
 def cmd_compare(args) -> int:
@@ -342,7 +340,7 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("files", nargs="+")
     s.add_argument("--out", default=None)
     c = sub.add_parser("compare", help="the symmetric correction against per-side ones, fitted "
-                       "on some rows and scored on others (development sets only)")  # fmt: skip
+                       "on some rows (development sets) and scored on others")  # fmt: skip
     c.add_argument("--fit", nargs="+", required=True)
     c.add_argument("--on", nargs="+", required=True)
     c.add_argument(

@@ -33,6 +33,7 @@ __all__ = [
     "allowance_key",
     "channel_configuration",
     "conformal_correction",
+    "corrected_interval",
     "correction",
 ]
 
@@ -160,11 +161,9 @@ def allowance(
     entry = correction(quantity, key)
     if entry is None or not (math.isfinite(q05) and math.isfinite(q95)):
         return None
-    fwd, inv = SCALES[quantity]
     q = entry["correction"]
-    lo, hi = float(inv(fwd(q05) - q)), float(inv(fwd(q95) + q))
-    if fwd is _identity:
-        lo = max(lo, 0.0)
+    lo, hi = corrected_interval(quantity, q05, q95, q, q)
+    fwd = SCALES[quantity][0]
     return {
         "q05": lo,
         "q95": hi,
@@ -172,6 +171,19 @@ def allowance(
         "key": key,
         **entry,
     }
+
+
+def corrected_interval(
+    quantity: str, q05: float, q95: float, lower: float, upper: float
+) -> tuple[float, float]:
+    """``[q05, q95]`` moved out by ``lower`` and ``upper`` on ``quantity``'s scale.
+
+    ``[inv(fwd(q05) - lower), inv(fwd(q95) + upper)]`` with the quantity's
+    :data:`SCALES` pair; on the linear scale the lower end does not go below zero.
+    """
+    fwd, inv = SCALES[quantity]
+    lo, hi = float(inv(fwd(q05) - lower)), float(inv(fwd(q95) + upper))
+    return (max(lo, 0.0) if fwd is _identity else lo), hi
 
 
 def correction(quantity: str, key: str) -> dict | None:
