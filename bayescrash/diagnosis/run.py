@@ -610,6 +610,7 @@ def explain(d: Diagnosis) -> str:
     decided = max(gains.items(), key=lambda kv: kv[1])
     means = {k: v["mean"] for k, v in _param_stats(final, extension_only=True).items()}
     added = "it" if len(d.ranking.mechanisms) == 1 else "them"
+    first_step = {r["extension"]: r["delta_log_evidence"] for r in d.ranking.candidate_table()}
     return " ".join(
         [
             f"The paper's linear model misses {names}: {ext.meaning}. {where.capitalize()}; "
@@ -619,10 +620,8 @@ def explain(d: Diagnosis) -> str:
             f"ELPD and changes the RMSE from {checks.rmse(base):.1f} to "
             f"{checks.rmse(final):.1f} m/s^2.",
             *measurement_caveats(d.ranking.mechanisms, means, earliest_departure(d.extras)),
-            *onset_equivalence_caveat(
-                d.ranking.mechanisms,
-                {r["extension"]: r["delta_log_evidence"] for r in d.ranking.candidate_table()},
-            ),
+            *onset_equivalence_caveat(d.ranking.mechanisms, first_step),
+            *separation_caveat(d.ranking.mechanisms, first_step),
             *front_force_caveat(d.predicted),
             *bound_caveat(final),
             *second_name_caveat(d.ranking),
@@ -792,6 +791,45 @@ def onset_equivalence_caveat(mechanisms: Sequence[str], first_step: dict[str, fl
         "contact later than the recording's zero give the same pulse. The static crush "
         "and the trigger's record tell them apart; the predicted permanent crush counts "
         "the soft depth only with the soft front."
+    ]
+
+
+def separation_caveat(mechanisms: Sequence[str], first_step: dict[str, float]) -> list[str]:
+    """A sentence when a named soft front may be a contact separation in disguise.
+
+    Below its depth a soft front carries no force at any time, so a front that springs
+    back past it has left the wall: with a small depth the form is a contact separation
+    with a short onset (docs/physics.md#soft_front--the-bumper-system-crushes-first).
+    When contact separation alone scores within :data:`ONSET_TIE_NATS` of the soft front
+    at the first step, or above it, much of the soft front's gain may be the separation
+    (on the truthsim development set, seed 77: 3 of 3 such cars had a contact
+    separation and no stiffening front; docs/diagnosis.md#the-verdicts-cautions).
+
+    Parameters
+    ----------
+    mechanisms : sequence of str
+        Extensions named, in order.
+    first_step : dict of str to float
+        Log Bayes factor of each first-step candidate over the linear model.
+
+    Returns
+    -------
+    list of str
+        One sentence, or empty.
+    """
+    if "soft_front" not in mechanisms or "contact_separation" in mechanisms:
+        return []
+    if not all(m in first_step for m in ("soft_front", "contact_separation")):
+        return []
+    soft, separation = first_step["soft_front"], first_step["contact_separation"]
+    if separation < soft - ONSET_TIE_NATS:
+        return []
+    return [
+        f"Note: contact separation alone explains the recording about as well as the soft "
+        f"front (first-step log Bayes factor {separation:+.1f} against {soft:+.1f}): a soft "
+        "front carries no tension below its depth, so a car that springs back past it "
+        "leaves the wall, and much of its gain may be the separation rather than a front "
+        "that stiffens; the rebound and the crush after it tell them apart."
     ]
 
 

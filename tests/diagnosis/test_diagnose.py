@@ -14,6 +14,7 @@ from bayescrash.diagnosis.run import (
     diagnose_recording,
     measurement_caveats,
     onset_equivalence_caveat,
+    separation_caveat,
 )
 from bayescrash.errors import InvalidParameterError
 from bayescrash.inference.convergence import RULE
@@ -502,3 +503,17 @@ def test_a_soft_front_and_a_late_clock_in_a_tie_are_both_reported():
     assert onset_equivalence_caveat(["plastic_unloading"], tie) == []  # neither named
     assert onset_equivalence_caveat(["soft_front", "time_offset"], tie) == []  # both named
     assert onset_equivalence_caveat(["soft_front"], {"soft_front": 5.0}) == []  # one tried
+
+
+def test_a_soft_front_that_contact_separation_alone_matches_is_cautioned():
+    """truthsim tc_009 (a contact separation, named a soft front): 55.9 against 57.2."""
+    close = {"soft_front": 57.2, "contact_separation": 55.9, "rate_hardening": 4.1}
+    (note,) = separation_caveat(["soft_front", "rate_hardening"], close)
+    assert "contact separation alone" in note and "+55.9 against +57.2" in note
+    # above the soft front (tc_004: 72.5 against 68.8, the pair step named the soft front)
+    assert separation_caveat(["soft_front"], {**close, "contact_separation": 72.5})
+    far = {**close, "contact_separation": 57.2 - ONSET_TIE_NATS - 0.1}
+    assert separation_caveat(["soft_front"], far) == []
+    assert separation_caveat(["plastic_unloading"], close) == []  # no soft front named
+    assert separation_caveat(["soft_front", "contact_separation"], close) == []  # both named
+    assert separation_caveat(["soft_front"], {"soft_front": 5.0}) == []  # one tried
