@@ -1,4 +1,4 @@
-"""The pair step's tie rule that was tried and not adopted (benchmarks/pair_tie.py;
+"""Second-step rules replayed from stored evidences (benchmarks/selection_replay.py;
 docs/diagnosis.md#the-decision-rule), on hand-made diagnoses whose answers are known."""
 
 import importlib
@@ -14,20 +14,22 @@ BENCH = repo_root() / "benchmarks"
 
 @pytest.fixture(scope="module")
 def bench():
-    if not (BENCH / "pair_tie.py").exists():
+    if not (BENCH / "selection_replay.py").exists():
         pytest.skip("the benchmark scripts are not installed with the package")
     sys.path.insert(0, str(BENCH))
     try:
-        yield importlib.import_module("pair_tie")
+        yield importlib.import_module("selection_replay")
     finally:
         sys.path.remove(str(BENCH))
 
 
-def summary(winner, log_bf, pairs, mechanisms):
+def summary(winner, log_bf, pairs, mechanisms, first=None):
     """A diagnosis summary with a first step won by ``winner`` and a pair table."""
     rows = [{"extensions": list(e), "mechanisms": list(m), "delta_log_evidence": d}
             for e, m, d in pairs]  # fmt: skip
+    first = first or {winner: log_bf}
     return {"selection_steps": [{"candidate": winner, "accepted": log_bf > 2.0}],
+            "candidates": [{"extension": e, "delta_log_evidence": v} for e, v in first.items()],
             "pairs": sorted(rows, key=lambda r: -r["delta_log_evidence"]),
             "mechanisms": mechanisms}  # fmt: skip
 
@@ -39,6 +41,7 @@ TIE = summary(
     [(("soft_front", "rate_hardening"), ("progressive_stiffness", "quadratic_damping"), 8.9),
      (("contact_separation", "rate_hardening"), ("contact_separation", "quadratic_damping"), 8.8)],
     ["progressive_stiffness", "quadratic_damping"],
+    {"contact_separation": 72.5, "soft_front": 68.8, "rate_hardening": 1.0},
 )  # fmt: skip
 
 
@@ -85,3 +88,22 @@ def test_the_replay_scores_against_truth_and_refuses_evidences_not_the_runs(benc
     runs.write_text(json.dumps(wrong) + "\n")
     with pytest.raises(SystemExit, match="not the run's decision"):
         bench.replay(runs, tmp_path)
+
+
+def test_a_soft_front_that_separation_alone_matches_gives_way_to_it(bench):
+    # the pair's twin clears the bar: contact separation + rate hardening (tc_004)
+    assert bench.second_step(TIE, "separation") == ["contact_separation", "quadratic_damping"]
+    # the twin does not clear it: contact separation alone (tc_009: 55.9 against 57.2)
+    alone = summary(
+        "soft_front", 57.2,
+        [(("soft_front", "rate_hardening"), ("progressive_stiffness", "quadratic_damping"), 5.4),
+         (("contact_separation", "rate_hardening"), ("contact_separation", "quadratic_damping"),
+          -0.0)],
+        ["progressive_stiffness", "quadratic_damping"],
+        {"soft_front": 57.2, "contact_separation": 55.9, "rate_hardening": 4.1},
+    )  # fmt: skip
+    assert bench.second_step(alone, "separation") == ["contact_separation"]
+    # separation far below the soft front: the soft front stays
+    far = json.loads(json.dumps(alone))
+    far["candidates"][1]["delta_log_evidence"] = 50.0
+    assert bench.second_step(far, "separation") == ["progressive_stiffness", "quadratic_damping"]
