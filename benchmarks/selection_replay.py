@@ -5,19 +5,21 @@ form's log Bayes factor over the linear model; ``selection_steps``: the winner) 
 pair table (``pairs``: every pair's log Bayes factor over the best single). From them
 this script replays, at the bar of 2.0, what each rule would name, without refitting:
 
-- ``best``: the pair of highest evidence, kept if it clears the bar over the best
-  single (the diagnosis, docs/diagnosis.md#the-decision-rule); checked against the
-  names the run recorded, so that the evidences are the run's decision;
+- ``pairs``: the pair of highest evidence, kept if it clears the bar over the best
+  single (the diagnosis from 2026-12-22 to 2026-12-25);
 - ``tie``: the best pair that keeps the first step's winner, unless a pair without it
   is higher by more than the bar (tried 2026-12-25, not adopted);
-- ``separation``: ``best``, then a named soft front is replaced by contact separation
-  when contact separation alone scores within the bar of it or above it at the first
-  step (``bayescrash.diagnosis.run.separation_caveat``'s condition): the pair
-  (soft front, X) becomes (contact separation, X) when that pair clears the bar over
-  the best single, else contact separation alone.
+- ``reduced``: ``pairs``, then a named form is replaced by the candidate it contains
+  as a limit (``Extension.reduces_to``: a soft front's contact separation) when that
+  candidate alone scores within the bar of it at the first step: the pair with it in
+  the form's place when that pair clears the bar over the best single, else it alone
+  (the diagnosis since 2026-12-25, ``ranking._prefer_reduced``;
+  docs/diagnosis.md#the-decision-rule).
 
-and scores each against the cars' truth files (single-mechanism top-1, false alarms,
-both and at least one of two), as the concealed study does.
+Each rule is scored against the cars' truth files (single-mechanism top-1, false
+alarms, both and at least one of two), as the concealed study does. A run's recorded
+names must be what ``pairs`` or ``reduced`` replays (runs before and after the
+change), else the evidences are not its decision and the script stops.
 
 Development runs only: the rules are weighed on ``data/truth-dev/concealed`` (truthsim
 seed 77) and ``data/concealed-dev`` (make_concealed seed 101)::
@@ -38,7 +40,7 @@ from pathlib import Path
 BAR = 2.0
 
 
-RULES = ("best", "tie", "separation")
+RULES = ("pairs", "tie", "reduced")
 
 
 def second_step(summary: dict, rule: str, bar: float = BAR) -> list[str]:
@@ -64,25 +66,29 @@ def _chosen(summary: dict, rule: str, bar: float) -> list[tuple[str, str]]:
                 top = kept[0]
         if top["delta_log_evidence"] > bar:
             chosen = list(zip(top["extensions"], top["mechanisms"], strict=True))
-    if rule == "separation":
-        chosen = _separation(chosen, summary, pairs, bar)
+    if rule == "reduced":
+        chosen = _reduced(chosen, summary, pairs, bar)
     return chosen
 
 
-def _separation(chosen, summary, pairs, bar):
-    """A named soft front replaced by contact separation when that scores as well alone."""
-    from bayescrash.diagnosis.run import separation_caveat
-    from bayescrash.model.physics import mechanism_of
+def _reduced(chosen, summary, pairs, bar):
+    """A named form replaced by the candidate it contains when that scores as well alone."""
+    from bayescrash.model.physics import mechanism_of, reduced_form
 
     first = {c["extension"]: c["delta_log_evidence"] for c in summary["candidates"]}
-    if not separation_caveat([e for e, _ in chosen], first):
-        return chosen
-    others = [e for e, _ in chosen if e != "soft_front"]
-    twin = [p for p in pairs if set(p["extensions"]) == {"contact_separation", *others}]
-    if others and twin and twin[0]["delta_log_evidence"] > bar:
-        names = sorted(twin[0]["extensions"], key=lambda e: -first[e])  # stronger alone first
-        return [(e, mechanism_of(e)) for e in names]
-    return [("contact_separation", mechanism_of("contact_separation"))]
+    named = [e for e, _ in chosen]
+    for form in named:
+        simpler = reduced_form(form)
+        if simpler is None or simpler in named or simpler not in first:
+            continue
+        if first[form] - first[simpler] > bar:
+            continue
+        others = [e for e in named if e != form]
+        twin = [p for p in pairs if others and set(p["extensions"]) == {simpler, *others}]
+        if twin and twin[0]["delta_log_evidence"] > bar:
+            return list(zip(twin[0]["extensions"], twin[0]["mechanisms"], strict=True))
+        return [(simpler, mechanism_of(simpler))]
+    return chosen
 
 
 def score(rows: list[tuple[list[str], list[str]]]) -> dict:
@@ -102,7 +108,7 @@ def score(rows: list[tuple[list[str], list[str]]]) -> dict:
 
 
 def replay(diagnoses: Path, set_dir: Path) -> dict:
-    """Every rule on one run: tallies and the cars whose names differ from ``best``'s."""
+    """Every rule on one run: tallies and the cars whose names differ from ``pairs``'."""
     from bayescrash.diagnosis.concealed import true_mechanisms
 
     per_rule = {rule: [] for rule in RULES}
@@ -111,16 +117,18 @@ def replay(diagnoses: Path, set_dir: Path) -> dict:
         car = json.loads(line)
         truth = true_mechanisms(json.loads((set_dir / f"{car['name']}.truth.json").read_text()))
         names = {rule: second_step(car["summary"], rule) for rule in per_rule}
-        if names["best"] != car["summary"]["mechanisms"]:
+        recorded = car["summary"]["mechanisms"]
+        if recorded not in (names["pairs"], names["reduced"]):
             raise SystemExit(
-                f"{car['name']}: the replayed 'best' rule names {names['best']}, the run "
-                f"{car['summary']['mechanisms']}: these evidences are not the run's decision"
+                f"{car['name']}: the run named {recorded}, which neither the 'pairs' rule "
+                f"({names['pairs']}) nor the 'reduced' rule ({names['reduced']}) gives: "
+                "these evidences are not the run's decision"
             )
         for rule in per_rule:
             per_rule[rule].append((truth, names[rule]))
-        if any(names[rule] != names["best"] for rule in RULES):
+        if any(names[rule] != names["pairs"] for rule in RULES):
             moved.append({"name": car["name"], "truth": truth, **names})
-    return {"set": str(set_dir), "n": len(per_rule["best"]),
+    return {"set": str(set_dir), "n": len(per_rule["pairs"]),
             **{rule: score(rows) for rule, rows in per_rule.items()}, "moved": moved}  # fmt: skip
 
 

@@ -46,7 +46,7 @@ TIE = summary(
 
 
 def test_a_tie_keeps_the_winner_and_a_clear_win_does_not(bench):
-    assert bench.second_step(TIE, "best") == ["progressive_stiffness", "quadratic_damping"]
+    assert bench.second_step(TIE, "pairs") == ["progressive_stiffness", "quadratic_damping"]
     assert bench.second_step(TIE, "tie") == ["contact_separation", "quadratic_damping"]
     clear = json.loads(json.dumps(TIE))
     clear["pairs"][1]["delta_log_evidence"] = 6.8  # 2.1 below: beyond the bar
@@ -57,7 +57,7 @@ def test_a_kept_pair_under_the_bar_over_the_single_names_the_winner_alone(bench)
     low = json.loads(json.dumps(TIE))
     low["pairs"][0]["delta_log_evidence"] = 3.0
     low["pairs"][1]["delta_log_evidence"] = 1.5
-    assert bench.second_step(low, "best") == ["progressive_stiffness", "quadratic_damping"]
+    assert bench.second_step(low, "pairs") == ["progressive_stiffness", "quadratic_damping"]
     assert bench.second_step(low, "tie") == ["contact_separation"]
     refused = summary("time_offset", 1.5, [], [])
     assert bench.second_step(refused, "tie") == []
@@ -78,13 +78,14 @@ def test_the_replay_scores_against_truth_and_refuses_evidences_not_the_runs(benc
     runs = tmp_path / "diagnoses.jsonl"
     runs.write_text("\n".join(lines) + "\n")
     out = bench.replay(runs, tmp_path)
-    assert out["best"]["single_top1"] == 0 and out["tie"]["single_top1"] == 1
-    assert out["best"]["both_of_two"] == out["tie"]["both_of_two"] == 1
-    assert out["best"]["false_alarms"] == 0 and out["n"] == 3
+    assert out["pairs"]["single_top1"] == 0 and out["tie"]["single_top1"] == 1
+    assert out["reduced"]["single_top1"] == 1
+    assert out["pairs"]["both_of_two"] == out["tie"]["both_of_two"] == 1
+    assert out["pairs"]["false_alarms"] == 0 and out["n"] == 3
     assert [m["name"] for m in out["moved"]] == ["a"]
-    # a run whose recorded names the 'best' replay does not give is refused
+    # a run whose recorded names neither replay gives is refused
     wrong = json.loads(lines[0])
-    wrong["summary"]["mechanisms"] = ["contact_separation"]
+    wrong["summary"]["mechanisms"] = ["time_offset"]
     runs.write_text(json.dumps(wrong) + "\n")
     with pytest.raises(SystemExit, match="not the run's decision"):
         bench.replay(runs, tmp_path)
@@ -92,7 +93,7 @@ def test_the_replay_scores_against_truth_and_refuses_evidences_not_the_runs(benc
 
 def test_a_soft_front_that_separation_alone_matches_gives_way_to_it(bench):
     # the pair's twin clears the bar: contact separation + rate hardening (tc_004)
-    assert bench.second_step(TIE, "separation") == ["contact_separation", "quadratic_damping"]
+    assert bench.second_step(TIE, "reduced") == ["contact_separation", "quadratic_damping"]
     # the twin does not clear it: contact separation alone (tc_009: 55.9 against 57.2)
     alone = summary(
         "soft_front", 57.2,
@@ -102,8 +103,8 @@ def test_a_soft_front_that_separation_alone_matches_gives_way_to_it(bench):
         ["progressive_stiffness", "quadratic_damping"],
         {"soft_front": 57.2, "contact_separation": 55.9, "rate_hardening": 4.1},
     )  # fmt: skip
-    assert bench.second_step(alone, "separation") == ["contact_separation"]
+    assert bench.second_step(alone, "reduced") == ["contact_separation"]
     # separation far below the soft front: the soft front stays
     far = json.loads(json.dumps(alone))
     far["candidates"][1]["delta_log_evidence"] = 50.0
-    assert bench.second_step(far, "separation") == ["progressive_stiffness", "quadratic_damping"]
+    assert bench.second_step(far, "reduced") == ["progressive_stiffness", "quadratic_damping"]

@@ -23,6 +23,7 @@ from bayescrash.diagnosis.fitting import (
 )
 from bayescrash.inference.sampler import SamplerSettings
 from bayescrash.model.physics import mechanism_of as registry_mechanism
+from bayescrash.model.physics import reduced_form as registry_reduced_form
 
 #: Default decision rule: the least Laplace log Bayes factor over the parent model that
 #: names a mechanism (fixed on the development sets; see docs/diagnosis.md#the-decision-rule).
@@ -159,6 +160,7 @@ def select_mechanisms(
     pairs: bool = True,
     progress: Callable[[str], None] = lambda _: None,
     mechanism_of: Callable[[str], str] = registry_mechanism,
+    reduced_form: Callable[[str], str | None] = registry_reduced_form,
 ) -> Ranking:
     """The decision alone: modes and Laplace evidences, no MCMC.
 
@@ -177,6 +179,9 @@ def select_mechanisms(
     mechanism_of : callable
         The catalogue mechanism of a candidate (default: the extension registry's);
         no pair holds two forms of one mechanism.
+    reduced_form : callable
+        The candidate a form contains as a limit, or None (default: the registry's
+        ``Extension.reduces_to``; :func:`_prefer_reduced`).
 
     Returns
     -------
@@ -197,12 +202,55 @@ def select_mechanisms(
     comparisons = [_comparison(1, screened[order[0]], base, rule)]
     if not comparisons[0]["accepted"]:
         return Ranking(base, screened, "none", base, [], comparisons)
-    final, mechanisms, pair_rows = screened[order[0]], [order[0]], []
+    final, mechanisms, pair_rows, pair_fits = screened[order[0]], [order[0]], [], {}
+    best = final
     if pairs:
-        final, mechanisms, pair_rows = _pair_step(
+        final, mechanisms, pair_rows, pair_fits, best = _pair_step(
             make_fit, order, screened, rule, comparisons, progress, mechanism_of
         )
+    final, mechanisms = _prefer_reduced(
+        final, mechanisms, screened, pair_fits, best, rule, comparisons, reduced_form
+    )
     return Ranking(base, screened, mechanisms[0], final, mechanisms, comparisons, pair_rows)
+
+
+def _prefer_reduced(final, mechanisms, screened, pair_fits, best, rule, comparisons, reduced_form):
+    """Name the simpler candidate a named form contains, when it scores as well alone.
+
+    A soft front of vanishing depth is a contact separation (below its depth it never
+    carries force, so a front that springs back past it leaves the wall): its gain over
+    the linear model may be the separation's, with a short onset on top. When the
+    contained candidate alone is within the bar of the form at the first step (the form
+    is not decisively better), the contained one is named in its place: with the
+    model's other member when that pair, already fitted at the second step, clears the
+    bar over the best single ``best``; else alone. The change is recorded in
+    ``comparisons`` (``replaces``). On the truthsim development set (seed 77) three
+    soft fronts gave way so, each on a car with a contact separation and no stiffening
+    front (docs/diagnosis.md#the-decision-rule).
+
+    Returns
+    -------
+    final : CandidateFit
+    mechanisms : list of str
+    """
+    for form in mechanisms:
+        simpler = reduced_form(form)
+        if simpler is None or simpler in mechanisms or simpler not in screened:
+            continue
+        if rule.accepts(log_bayes_factor(screened[form], screened[simpler])):
+            continue  # the form is decisively better than the candidate it contains
+        others = [e for e in mechanisms if e != form]
+        twin = next((k for k in pair_fits if others and set(k) == {simpler, *others}), None)
+        if twin is not None and rule.accepts(log_bayes_factor(pair_fits[twin], best)):
+            new_final, new_mechanisms = pair_fits[twin], list(twin)
+        else:
+            new_final, new_mechanisms = screened[simpler], [simpler]
+        record = _comparison(len(comparisons) + 1, new_final, best, rule)
+        record.update(candidate=simpler, replaces=form, replaced_model=final.label,
+                      accepted=True)  # fmt: skip
+        comparisons.append(record)
+        return new_final, new_mechanisms
+    return final, mechanisms
 
 
 def rank_mechanisms(
@@ -216,12 +264,13 @@ def rank_mechanisms(
     baseline_settings: SamplerSettings | None = None,
     reference_settings: SamplerSettings = SCORING_SETTINGS,
     mechanism_of: Callable[[str], str] = registry_mechanism,
+    reduced_form: Callable[[str], str | None] = registry_reduced_form,
 ) -> Ranking:
     """Run the whole selection (:func:`select_mechanisms`), then sample for the report.
 
     Parameters
     ----------
-    make_fit, candidates, rule, pairs, progress, mechanism_of
+    make_fit, candidates, rule, pairs, progress, mechanism_of, reduced_form
         As :func:`select_mechanisms`.
     rng : np.random.Generator
     n_scored : int
@@ -241,7 +290,9 @@ def rank_mechanisms(
     The decision needs only the modes and their Laplace evidence, so the baseline is
     sampled after it, with the caps its role needs.
     """
-    ranking = select_mechanisms(make_fit, candidates, rule, pairs, progress, mechanism_of)
+    ranking = select_mechanisms(
+        make_fit, candidates, rule, pairs, progress, mechanism_of, reduced_form
+    )
     accepted = ranking.verdict != "none"
     progress("sampling the paper's linear model (MCMC + PSIS-LOO)")
     base_caps = reference_settings if accepted else (baseline_settings or SCORING_SETTINGS)
@@ -277,6 +328,11 @@ def _pair_step(make_fit, order, screened, rule, comparisons, progress, mechanism
         Its extensions, the stronger single first (that is the verdict).
     rows : list of dict
         Every pair fitted, best evidence first (:func:`pair_rows`).
+    fits : dict of (str, str) to CandidateFit
+        Every pair's fit, keyed by its extensions (the stronger single first).
+    best : CandidateFit
+        The best single the pairs were weighed against (refitted when a pair's mode
+        showed it stuck).
     """
     winner = screened[order[0]]
     # combinations of ``order`` keep its order: the stronger single comes first
@@ -284,7 +340,7 @@ def _pair_step(make_fit, order, screened, rule, comparisons, progress, mechanism
         (a, b) for a, b in itertools.combinations(order, 2) if mechanism_of(a) != mechanism_of(b)
     ]
     if not pairs:
-        return winner, list(winner.extensions), []
+        return winner, list(winner.extensions), [], {}, winner
     progress(f"second step: fitting {len(pairs)} pairs of mechanisms")
     done = fit_all(
         make_fit,
@@ -299,8 +355,8 @@ def _pair_step(make_fit, order, screened, rule, comparisons, progress, mechanism
     comparisons.append(_comparison(2, fits[top], winner, rule))
     rows = pair_rows(fits, winner, mechanism_of)
     if comparisons[-1]["accepted"]:
-        return fits[top], list(top), rows
-    return winner, list(winner.extensions), rows
+        return fits[top], list(top), rows, fits, winner
+    return winner, list(winner.extensions), rows, fits, winner
 
 
 def pair_rows(

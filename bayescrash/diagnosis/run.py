@@ -621,7 +621,7 @@ def explain(d: Diagnosis) -> str:
             f"{checks.rmse(final):.1f} m/s^2.",
             *measurement_caveats(d.ranking.mechanisms, means, earliest_departure(d.extras)),
             *onset_equivalence_caveat(d.ranking.mechanisms, first_step),
-            *separation_caveat(d.ranking.mechanisms, first_step),
+            *reduced_form_note(d.ranking.comparisons, first_step),
             *front_force_caveat(d.predicted),
             *bound_caveat(final),
             *second_name_caveat(d.ranking),
@@ -794,21 +794,18 @@ def onset_equivalence_caveat(mechanisms: Sequence[str], first_step: dict[str, fl
     ]
 
 
-def separation_caveat(mechanisms: Sequence[str], first_step: dict[str, float]) -> list[str]:
-    """A sentence when a named soft front may be a contact separation in disguise.
+def reduced_form_note(comparisons: Sequence[dict], first_step: dict[str, float]) -> list[str]:
+    """A sentence when the selection named a simpler candidate in a form's place.
 
-    Below its depth a soft front carries no force at any time, so a front that springs
-    back past it has left the wall: with a small depth the form is a contact separation
-    with a short onset (docs/physics.md#soft_front--the-bumper-system-crushes-first).
-    When contact separation alone scores within :data:`ONSET_TIE_NATS` of the soft front
-    at the first step, or above it, much of the soft front's gain may be the separation
-    (on the truthsim development set, seed 77: 3 of 3 such cars had a contact
-    separation and no stiffening front; docs/diagnosis.md#the-verdicts-cautions).
+    A soft front of vanishing depth is a contact separation (below its depth it never
+    carries force); when contact separation alone scores within the bar of it, the
+    selection names the separation (``ranking._prefer_reduced``, which records the
+    step with ``replaces``; docs/diagnosis.md#the-decision-rule).
 
     Parameters
     ----------
-    mechanisms : sequence of str
-        Extensions named, in order.
+    comparisons : sequence of dict
+        The selection's steps (``Ranking.comparisons``).
     first_step : dict of str to float
         Log Bayes factor of each first-step candidate over the linear model.
 
@@ -817,19 +814,17 @@ def separation_caveat(mechanisms: Sequence[str], first_step: dict[str, float]) -
     list of str
         One sentence, or empty.
     """
-    if "soft_front" not in mechanisms or "contact_separation" in mechanisms:
+    step = next((c for c in comparisons if "replaces" in c), None)
+    if step is None:
         return []
-    if not all(m in first_step for m in ("soft_front", "contact_separation")):
-        return []
-    soft, separation = first_step["soft_front"], first_step["contact_separation"]
-    if separation < soft - ONSET_TIE_NATS:
-        return []
+    form, simpler = step["replaces"], step["candidate"]
     return [
-        f"Note: contact separation alone explains the recording about as well as the soft "
-        f"front (first-step log Bayes factor {separation:+.1f} against {soft:+.1f}): a soft "
-        "front carries no tension below its depth, so a car that springs back past it "
-        "leaves the wall, and much of its gain may be the separation rather than a front "
-        "that stiffens; the rebound and the crush after it tell them apart."
+        f"Note: {mechanism_label(simpler).replace('_', ' ')} is named in place of "
+        f"{mechanism_label(form).replace('_', ' ')}, which contains it as a limit and is "
+        f"not decisively better alone (first-step log Bayes factor "
+        f"{first_step[simpler]:+.1f} against {first_step[form]:+.1f}): a soft front "
+        "carries no tension below its depth, so a car that springs back past it leaves "
+        "the wall; the rest of its gain is a short onset."
     ]
 
 

@@ -14,7 +14,7 @@ from bayescrash.diagnosis.run import (
     diagnose_recording,
     measurement_caveats,
     onset_equivalence_caveat,
-    separation_caveat,
+    reduced_form_note,
 )
 from bayescrash.errors import InvalidParameterError
 from bayescrash.inference.convergence import RULE
@@ -505,15 +505,13 @@ def test_a_soft_front_and_a_late_clock_in_a_tie_are_both_reported():
     assert onset_equivalence_caveat(["soft_front"], {"soft_front": 5.0}) == []  # one tried
 
 
-def test_a_soft_front_that_contact_separation_alone_matches_is_cautioned():
-    """truthsim tc_009 (a contact separation, named a soft front): 55.9 against 57.2."""
-    close = {"soft_front": 57.2, "contact_separation": 55.9, "rate_hardening": 4.1}
-    (note,) = separation_caveat(["soft_front", "rate_hardening"], close)
-    assert "contact separation alone" in note and "+55.9 against +57.2" in note
-    # above the soft front (tc_004: 72.5 against 68.8, the pair step named the soft front)
-    assert separation_caveat(["soft_front"], {**close, "contact_separation": 72.5})
-    far = {**close, "contact_separation": 57.2 - ONSET_TIE_NATS - 0.1}
-    assert separation_caveat(["soft_front"], far) == []
-    assert separation_caveat(["plastic_unloading"], close) == []  # no soft front named
-    assert separation_caveat(["soft_front", "contact_separation"], close) == []  # both named
-    assert separation_caveat(["soft_front"], {"soft_front": 5.0}) == []  # one tried
+def test_a_contact_separation_named_in_a_soft_fronts_place_is_explained():
+    """truthsim tc_009 (a contact separation): 55.9 alone against the soft front's 57.2."""
+    first = {"soft_front": 57.2, "contact_separation": 55.9, "rate_hardening": 4.1}
+    steps = [{"step": 1, "candidate": "soft_front"},
+             {"step": 2, "candidate": "rate_hardening"},
+             {"step": 3, "candidate": "contact_separation", "replaces": "soft_front"}]  # fmt: skip
+    (note,) = reduced_form_note(steps, first)
+    assert "contact separation is named in place of progressive stiffness (as soft front)" in note
+    assert "+55.9 against +57.2" in note
+    assert reduced_form_note(steps[:2], first) == []  # nothing replaced

@@ -245,3 +245,45 @@ def test_without_the_second_step_no_pair_is_fitted(sampled):
                         mechanism_of=_own_name)  # fmt: skip
     assert r.mechanisms == ["a"] and len(r.comparisons) == 1
     assert all(len(t) < 2 for t in tried)
+
+
+def _reduces(name):
+    """Made-up forms: ``s`` (a soft front) contains ``c`` (a contact separation)."""
+    return "c" if name == "s" else None
+
+
+def test_a_form_not_decisively_better_than_the_candidate_it_contains_gives_way(sampled):
+    # s leads c by 1.3 alone (tc_009); s+q is the best pair, c+q does not clear the bar
+    table = {(): 0.0, ("s",): 57.2, ("c",): 55.9, ("q",): 4.1,
+             ("s", "c"): 57.4, ("s", "q"): 62.6, ("c", "q"): 57.2}  # fmt: skip
+    r = rank_mechanisms(_make_fit(table), ["s", "c", "q"], np.random.default_rng(0),
+                        DecisionRule(min_log_bf=2.0), mechanism_of=_own_name,
+                        reduced_form=_reduces)  # fmt: skip
+    assert r.mechanisms == ["c"] and r.verdict == "c" and r.final.label == "c"
+    step = r.comparisons[-1]
+    assert (step["replaces"], step["replaced_model"], step["accepted"]) == ("s", "s+q", True)
+    assert step["delta_log_evidence"] == pytest.approx(55.9 - 57.2)
+    # its pair twin clears the bar over the best single: it is named with it (tc_004)
+    table[("c", "q")] = 60.0
+    r = rank_mechanisms(_make_fit(table), ["s", "c", "q"], np.random.default_rng(0),
+                        DecisionRule(min_log_bf=2.0), mechanism_of=_own_name,
+                        reduced_form=_reduces)  # fmt: skip
+    assert r.mechanisms == ["c", "q"] and r.final.label == "c+q"
+    assert r.comparisons[-1]["delta_log_evidence"] == pytest.approx(60.0 - 57.2)
+
+
+def test_a_form_decisively_better_than_the_candidate_it_contains_stays(sampled):
+    table = {(): 0.0, ("s",): 44.1, ("c",): 40.2, ("q",): 1.0,
+             ("s", "c"): 44.5, ("s", "q"): 44.0, ("c", "q"): 41.0}  # fmt: skip
+    r = rank_mechanisms(_make_fit(table), ["s", "c", "q"], np.random.default_rng(0),
+                        DecisionRule(min_log_bf=2.0), mechanism_of=_own_name,
+                        reduced_form=_reduces)  # fmt: skip
+    assert r.mechanisms == ["s"] and not any("replaces" in c for c in r.comparisons)
+
+
+def test_the_registry_says_which_form_contains_which():
+    from bayescrash.model.physics import reduced_form
+
+    assert reduced_form("soft_front") == "contact_separation"
+    assert reduced_form("plastic_unloading") is None
+    assert reduced_form("not_registered") is None

@@ -87,6 +87,10 @@ class Extension:
     #: False for an extension the diagnosis does not try by default (one that changes
     #: what the model's masses stand for rather than adding a mechanism to them).
     diagnosis_candidate: ClassVar[bool] = True
+    #: Another candidate this form contains as a limit (a soft front of vanishing depth
+    #: is a contact separation): when that candidate alone scores within the decision
+    #: bar of this one, the diagnosis names it instead (docs/diagnosis.md#the-decision-rule).
+    reduces_to: ClassVar[str | None] = None
 
     @classmethod
     def history_init(cls) -> np.ndarray:
@@ -211,6 +215,16 @@ def get_extension(name: str) -> type[Extension]:
 def mechanism_of(name: str) -> str:
     """The catalogue mechanism extension ``name`` reports as (its own name by default)."""
     return get_extension(name).mechanism or name
+
+
+def reduced_form(name: str) -> str | None:
+    """The candidate extension ``name`` contains as a limit (``Extension.reduces_to``).
+
+    None when it has none, or when ``name`` is not registered (made-up candidates of
+    the selection's tests).
+    """
+    ext = _REGISTRY.get(name)
+    return None if ext is None else ext.reduces_to
 
 
 def mechanism_label(name: str) -> str:

@@ -49,6 +49,9 @@ class SoftFront(Extension):
     order = 1
     rank = 9
     n_history = 1
+    # below its depth it carries no force at any time: with a vanishing depth it is a
+    # contact separation
+    reduces_to = "contact_separation"
     parameters = (
         ParameterSpec(
             "soft_depth_m",
