@@ -11,8 +11,9 @@ this script replays, at the bar of 2.0, what each rule would name, without refit
   is higher by more than the bar (tried 2026-12-25, not adopted);
 - ``reduced``: ``pairs``, then a named form is replaced by the candidate it contains
   as a limit (``Extension.reduces_to``: a soft front's contact separation) when that
-  candidate alone scores within the bar of it at the first step: the pair with it in
-  the form's place when that pair clears the bar over the best single, else it alone
+  candidate alone clears the bar and scores within the bar of it at the first step:
+  the pair with it in the form's place when that pair clears the bar over the best
+  single, else it alone if the form was the verdict
   (the diagnosis since 2026-12-25, ``ranking._prefer_reduced``;
   docs/diagnosis.md#the-decision-rule).
 
@@ -81,13 +82,14 @@ def _reduced(chosen, summary, pairs, bar):
         simpler = reduced_form(form)
         if simpler is None or simpler in named or simpler not in first:
             continue
-        if first[form] - first[simpler] > bar:
+        if not first[simpler] > bar or first[form] - first[simpler] > bar:
             continue
         others = [e for e in named if e != form]
         twin = [p for p in pairs if others and set(p["extensions"]) == {simpler, *others}]
         if twin and twin[0]["delta_log_evidence"] > bar:
             return list(zip(twin[0]["extensions"], twin[0]["mechanisms"], strict=True))
-        return [(simpler, mechanism_of(simpler))]
+        if form == named[0]:
+            return [(simpler, mechanism_of(simpler))]
     return chosen
 
 

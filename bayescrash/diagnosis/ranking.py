@@ -209,21 +209,25 @@ def select_mechanisms(
             make_fit, order, screened, rule, comparisons, progress, mechanism_of
         )
     final, mechanisms = _prefer_reduced(
-        final, mechanisms, screened, pair_fits, best, rule, comparisons, reduced_form
+        final, mechanisms, base, screened, pair_fits, best, rule, comparisons, reduced_form
     )
     return Ranking(base, screened, mechanisms[0], final, mechanisms, comparisons, pair_rows)
 
 
-def _prefer_reduced(final, mechanisms, screened, pair_fits, best, rule, comparisons, reduced_form):
+def _prefer_reduced(
+    final, mechanisms, base, screened, pair_fits, best, rule, comparisons, reduced_form
+):
     """Name the simpler candidate a named form contains, when it scores as well alone.
 
     A soft front of vanishing depth is a contact separation (below its depth it never
     carries force, so a front that springs back past it leaves the wall): its gain over
     the linear model may be the separation's, with a short onset on top. When the
-    contained candidate alone is within the bar of the form at the first step (the form
-    is not decisively better), the contained one is named in its place: with the
-    model's other member when that pair, already fitted at the second step, clears the
-    bar over the best single ``best``; else alone. The change is recorded in
+    contained candidate alone clears the bar over the linear model ``base`` and comes
+    within the bar of the form at the first step (the form is not decisively better),
+    the contained one is named in its place: with the model's other member when that
+    pair, already fitted at the second step, clears the bar over the best single
+    ``best``; else alone if the form was the verdict (a form named second stays when
+    its twin pair does not clear the bar). The change is recorded in
     ``comparisons`` (``replaces``). On the truthsim development set (seed 77) three
     soft fronts gave way so, each on a car with a contact separation and no stiffening
     front (docs/diagnosis.md#the-decision-rule).
@@ -237,14 +241,18 @@ def _prefer_reduced(final, mechanisms, screened, pair_fits, best, rule, comparis
         simpler = reduced_form(form)
         if simpler is None or simpler in mechanisms or simpler not in screened:
             continue
+        if not rule.accepts(log_bayes_factor(screened[simpler], base)):
+            continue  # the contained candidate explains nothing on its own
         if rule.accepts(log_bayes_factor(screened[form], screened[simpler])):
             continue  # the form is decisively better than the candidate it contains
         others = [e for e in mechanisms if e != form]
         twin = next((k for k in pair_fits if others and set(k) == {simpler, *others}), None)
         if twin is not None and rule.accepts(log_bayes_factor(pair_fits[twin], best)):
             new_final, new_mechanisms = pair_fits[twin], list(twin)
-        else:
+        elif form == mechanisms[0]:
             new_final, new_mechanisms = screened[simpler], [simpler]
+        else:
+            continue
         record = _comparison(len(comparisons) + 1, new_final, best, rule)
         record.update(candidate=simpler, replaces=form, replaced_model=final.label,
                       accepted=True)  # fmt: skip

@@ -287,3 +287,25 @@ def test_the_registry_says_which_form_contains_which():
     assert reduced_form("soft_front") == "contact_separation"
     assert reduced_form("plastic_unloading") is None
     assert reduced_form("not_registered") is None
+
+
+def test_a_form_named_second_stays_when_its_twin_pair_fails_and_so_does_a_weak_limit(sampled):
+    # p wins; p+s clears the bar; s and c are close alone, but p+c does not clear it
+    table = {(): 0.0, ("p",): 20.0, ("s",): 3.0, ("c",): 2.5,
+             ("p", "s"): 25.0, ("p", "c"): 21.0, ("s", "c"): 4.0}  # fmt: skip
+    r = rank_mechanisms(_make_fit(table), ["p", "s", "c"], np.random.default_rng(0),
+                        DecisionRule(min_log_bf=2.0), mechanism_of=_own_name,
+                        reduced_form=_reduces)  # fmt: skip
+    assert r.mechanisms == ["p", "s"] and not any("replaces" in c for c in r.comparisons)
+    # the twin clears it: p + c
+    table[("p", "c")] = 24.0
+    r = rank_mechanisms(_make_fit(table), ["p", "s", "c"], np.random.default_rng(0),
+                        DecisionRule(min_log_bf=2.0), mechanism_of=_own_name,
+                        reduced_form=_reduces)  # fmt: skip
+    assert r.mechanisms == ["p", "c"]
+    # a contained candidate that does not clear the bar alone replaces nothing
+    table[("c",)] = 1.5
+    r = rank_mechanisms(_make_fit(table), ["p", "s", "c"], np.random.default_rng(0),
+                        DecisionRule(min_log_bf=2.0), mechanism_of=_own_name,
+                        reduced_form=_reduces)  # fmt: skip
+    assert r.mechanisms == ["p", "s"]
