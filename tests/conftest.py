@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import importlib
+import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 import matplotlib
@@ -20,6 +23,22 @@ def v10146_path() -> Path:
     if not (V10146_DIR / "v10146.EV5").is_file():
         pytest.skip(f"NHTSA test data not found at {V10146_DIR} (../shared beside the repo)")
     return V10146_DIR
+
+
+#: The benchmark scripts (a development tool, not installed with the package).
+BENCHMARKS_DIR = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+@contextmanager
+def benchmark_module(name: str):
+    """Import ``benchmarks/<name>.py`` for a test; skips when the scripts are absent."""
+    if not (BENCHMARKS_DIR / f"{name}.py").exists():
+        pytest.skip("the benchmark scripts are not installed with the package")
+    sys.path.insert(0, str(BENCHMARKS_DIR))
+    try:
+        yield importlib.import_module(name)
+    finally:
+        sys.path.remove(str(BENCHMARKS_DIR))
 
 
 #: The bundled reconstruction's vehicle class: m1, m2 (kg) and impact speed (m/s).

@@ -1,28 +1,20 @@
 """The per-side model-form correction that was tried and not adopted
 (benchmarks/model_form_allowance.py compare; docs/calibration.md#model-form-allowance)."""
 
-import importlib
 import json
-import sys
 
 import numpy as np
 import pytest
 
 from bayescrash.propagation.model_form import conformal_correction
 from bayescrash.resources import repo_root
-
-BENCH = repo_root() / "benchmarks"
+from tests.conftest import BENCHMARKS_DIR, benchmark_module
 
 
 @pytest.fixture(scope="module")
 def bench():
-    if not (BENCH / "model_form_allowance.py").exists():
-        pytest.skip("the benchmark scripts are not installed with the package")
-    sys.path.insert(0, str(BENCH))
-    try:
-        yield importlib.import_module("model_form_allowance")
-    finally:
-        sys.path.remove(str(BENCH))
+    with benchmark_module("model_form_allowance") as module:
+        yield module
 
 
 def flat(tree, prefix=""):
@@ -80,7 +72,7 @@ def test_the_stored_comparison_is_what_the_stored_rows_give(bench, tmp_path):
     """model_form_compare_report.json recomputed from the committed development and
     report rows and the two v10146 diagnoses; and the finding that rejected the form:
     on v10146 with both channels the per-side crush interval excludes the DPD mean."""
-    stored_path = BENCH / "results" / "truth" / "model_form_compare_report.json"
+    stored_path = BENCHMARKS_DIR / "results" / "truth" / "model_form_compare_report.json"
     stored = json.loads(stored_path.read_text())
     out = tmp_path / "again.json"
     argv = ["compare", "--fit", *stored["fit"], "--on", *stored["on"], "--diagnosis",

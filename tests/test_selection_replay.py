@@ -1,26 +1,17 @@
 """Second-step rules replayed from stored evidences (benchmarks/selection_replay.py;
 docs/diagnosis.md#the-decision-rule), on hand-made diagnoses whose answers are known."""
 
-import importlib
 import json
-import sys
 
 import pytest
 
-from bayescrash.resources import repo_root
-
-BENCH = repo_root() / "benchmarks"
+from tests.conftest import benchmark_module
 
 
 @pytest.fixture(scope="module")
 def bench():
-    if not (BENCH / "selection_replay.py").exists():
-        pytest.skip("the benchmark scripts are not installed with the package")
-    sys.path.insert(0, str(BENCH))
-    try:
-        yield importlib.import_module("selection_replay")
-    finally:
-        sys.path.remove(str(BENCH))
+    with benchmark_module("selection_replay") as module:
+        yield module
 
 
 def summary(winner, log_bf, pairs, mechanisms, first=None):
