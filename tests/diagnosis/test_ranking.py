@@ -252,22 +252,25 @@ def _reduces(name):
     return "c" if name == "s" else None
 
 
+def _rank_reduced(table, candidates):
+    """The selection over made-up candidates, each its own mechanism, ``s`` containing ``c``."""
+    return rank_mechanisms(_make_fit(table), candidates, np.random.default_rng(0),
+                           DecisionRule(min_log_bf=2.0), mechanism_of=_own_name,
+                           reduced_form=_reduces)  # fmt: skip
+
+
 def test_a_form_not_decisively_better_than_the_candidate_it_contains_gives_way(sampled):
     # s leads c by 1.3 alone (tc_009); s+q is the best pair, c+q does not clear the bar
     table = {(): 0.0, ("s",): 57.2, ("c",): 55.9, ("q",): 4.1,
              ("s", "c"): 57.4, ("s", "q"): 62.6, ("c", "q"): 57.2}  # fmt: skip
-    r = rank_mechanisms(_make_fit(table), ["s", "c", "q"], np.random.default_rng(0),
-                        DecisionRule(min_log_bf=2.0), mechanism_of=_own_name,
-                        reduced_form=_reduces)  # fmt: skip
+    r = _rank_reduced(table, ["s", "c", "q"])
     assert r.mechanisms == ["c"] and r.verdict == "c" and r.final.label == "c"
     step = r.comparisons[-1]
     assert (step["replaces"], step["replaced_model"], step["accepted"]) == ("s", "s+q", True)
     assert step["delta_log_evidence"] == pytest.approx(55.9 - 57.2)
     # its pair twin clears the bar over the best single: it is named with it (tc_004)
     table[("c", "q")] = 60.0
-    r = rank_mechanisms(_make_fit(table), ["s", "c", "q"], np.random.default_rng(0),
-                        DecisionRule(min_log_bf=2.0), mechanism_of=_own_name,
-                        reduced_form=_reduces)  # fmt: skip
+    r = _rank_reduced(table, ["s", "c", "q"])
     assert r.mechanisms == ["c", "q"] and r.final.label == "c+q"
     assert r.comparisons[-1]["delta_log_evidence"] == pytest.approx(60.0 - 57.2)
 
@@ -275,9 +278,7 @@ def test_a_form_not_decisively_better_than_the_candidate_it_contains_gives_way(s
 def test_a_form_decisively_better_than_the_candidate_it_contains_stays(sampled):
     table = {(): 0.0, ("s",): 44.1, ("c",): 40.2, ("q",): 1.0,
              ("s", "c"): 44.5, ("s", "q"): 44.0, ("c", "q"): 41.0}  # fmt: skip
-    r = rank_mechanisms(_make_fit(table), ["s", "c", "q"], np.random.default_rng(0),
-                        DecisionRule(min_log_bf=2.0), mechanism_of=_own_name,
-                        reduced_form=_reduces)  # fmt: skip
+    r = _rank_reduced(table, ["s", "c", "q"])
     assert r.mechanisms == ["s"] and not any("replaces" in c for c in r.comparisons)
 
 
@@ -293,19 +294,13 @@ def test_a_form_named_second_stays_when_its_twin_pair_fails_and_so_does_a_weak_l
     # p wins; p+s clears the bar; s and c are close alone, but p+c does not clear it
     table = {(): 0.0, ("p",): 20.0, ("s",): 3.0, ("c",): 2.5,
              ("p", "s"): 25.0, ("p", "c"): 21.0, ("s", "c"): 4.0}  # fmt: skip
-    r = rank_mechanisms(_make_fit(table), ["p", "s", "c"], np.random.default_rng(0),
-                        DecisionRule(min_log_bf=2.0), mechanism_of=_own_name,
-                        reduced_form=_reduces)  # fmt: skip
+    r = _rank_reduced(table, ["p", "s", "c"])
     assert r.mechanisms == ["p", "s"] and not any("replaces" in c for c in r.comparisons)
     # the twin clears it: p + c
     table[("p", "c")] = 24.0
-    r = rank_mechanisms(_make_fit(table), ["p", "s", "c"], np.random.default_rng(0),
-                        DecisionRule(min_log_bf=2.0), mechanism_of=_own_name,
-                        reduced_form=_reduces)  # fmt: skip
+    r = _rank_reduced(table, ["p", "s", "c"])
     assert r.mechanisms == ["p", "c"]
     # a contained candidate that does not clear the bar alone replaces nothing
     table[("c",)] = 1.5
-    r = rank_mechanisms(_make_fit(table), ["p", "s", "c"], np.random.default_rng(0),
-                        DecisionRule(min_log_bf=2.0), mechanism_of=_own_name,
-                        reduced_form=_reduces)  # fmt: skip
+    r = _rank_reduced(table, ["p", "s", "c"])
     assert r.mechanisms == ["p", "s"]
